@@ -1,0 +1,135 @@
+//! Observation and action spaces, and the env specification.
+
+use serde::{Deserialize, Serialize};
+
+use crate::bodies::Layout;
+use crate::laws::Variant;
+use crate::scene::{Scene, TaskSpec};
+
+/// A box space: per-component bounds and names. Unbounded components have infinite bounds
+/// (written as JSON `null` by serde_json).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BoxSpace {
+    /// Shape (one dimension).
+    pub shape: Vec<usize>,
+    /// Lower bounds.
+    pub low: Vec<f64>,
+    /// Upper bounds.
+    pub high: Vec<f64>,
+    /// Element type, always `float64`.
+    pub dtype: String,
+    /// A name per component.
+    pub names: Vec<String>,
+}
+
+impl BoxSpace {
+    fn new(names: Vec<String>, low: f64, high: f64) -> Self {
+        let n = names.len();
+        BoxSpace {
+            shape: vec![n],
+            low: vec![low; n],
+            high: vec![high; n],
+            dtype: "float64".to_string(),
+            names,
+        }
+    }
+
+    /// Number of components.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// True for a zero-sized space.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+}
+
+/// What a client needs to know about an env before using it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EnvSpec {
+    /// Scene name.
+    pub scene: String,
+    /// Model variant.
+    pub variant: Variant,
+    /// Observation space.
+    pub observation_space: BoxSpace,
+    /// Action space: `[dorsal, transversal, ventral]` per compartment, each in `[0, 1]`.
+    pub action_space: BoxSpace,
+    /// Smallest and largest reward a single step can pay.
+    pub reward_range: [f64; 2],
+    /// Actions per episode before truncation.
+    pub time_limit: u64,
+    /// Integrator steps per action.
+    pub steps_per_action: u32,
+    /// Integrator step length.
+    pub step: f64,
+    /// Simulated time per action.
+    pub action_duration: f64,
+}
+
+impl EnvSpec {
+    /// The spec of a (validated) scene.
+    pub fn new(scene: &Scene, layout: &Layout) -> Self {
+        let mut obs = vec!["theta".to_string(), "omega".to_string()];
+        let quad =
+            |prefix: &str, i: usize| ["x", "y", "vx", "vy"].map(|c| format!("{prefix}[{i}].{c}"));
+        for j in 1..=layout.compartments {
+            obs.extend(quad("upper", j));
+        }
+        for j in 1..=layout.compartments {
+            obs.extend(quad("lower", j));
+        }
+        for k in 0..layout.food {
+            obs.extend(quad("food", k));
+        }
+        let act = (0..layout.compartments)
+            .flat_map(|c| {
+                ["dorsal", "transversal", "ventral"].map(|m| format!("compartment[{c}].{m}"))
+            })
+            .collect();
+        let i = &scene.integrator;
+        EnvSpec {
+            scene: scene.name.clone(),
+            variant: scene.variant,
+            observation_space: BoxSpace::new(obs, f64::NEG_INFINITY, f64::INFINITY),
+            action_space: BoxSpace::new(act, 0.0, 1.0),
+            reward_range: reward_range(&scene.task),
+            time_limit: scene.task.time_limit(),
+            steps_per_action: i.steps_per_action,
+            step: i.step,
+            action_duration: i.step * i.steps_per_action as f64,
+        }
+    }
+}
+
+/// Per-step rewards are the step reward, the sum of any set of food eaten together, or one
+/// target's value.
+fn reward_range(task: &TaskSpec) -> [f64; 2] {
+    let step = task.step_reward();
+    let (lo, hi) = match task {
+        TaskSpec::Food(f) => {
+            let neg: f64 = f.food.iter().map(|x| x.reward.min(0.0)).sum();
+            let pos: f64 = f.food.iter().map(|x| x.reward.max(0.0)).sum();
+            let min_one = f
+                .food
+                .iter()
+                .map(|x| x.reward)
+                .fold(f64::INFINITY, f64::min);
+            let max_one = f
+                .food
+                .iter()
+                .map(|x| x.reward)
+                .fold(f64::NEG_INFINITY, f64::max);
+            (neg.min(min_one), pos.max(max_one))
+        }
+        TaskSpec::Target(t) => {
+            let r: Vec<f64> = t.objective.targets().iter().map(|t| t.reward).collect();
+            (
+                r.iter().copied().fold(f64::INFINITY, f64::min),
+                r.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            )
+        }
+    };
+    [lo.min(step), hi.max(step)]
+}

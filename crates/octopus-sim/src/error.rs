@@ -1,0 +1,118 @@
+//! Error values of the crate: scenes that cannot be loaded or built, and refused env calls.
+
+use thiserror::Error;
+
+/// Why a scene could not be loaded, validated or built.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum SceneError {
+    /// No built-in scene has this name.
+    #[error("unknown built-in scene {name:?} (known: {known})")]
+    UnknownBuiltin {
+        /// The requested name.
+        name: String,
+        /// The known names, comma-separated.
+        known: String,
+    },
+    /// The text is not a scene in the named format.
+    #[error("cannot parse {format} scene: {message}")]
+    Parse {
+        /// `json`, `toml` or `xml`.
+        format: &'static str,
+        /// The parser's message (with line and column where it gives them).
+        message: String,
+    },
+    /// The scene was read but a value is not allowed.
+    #[error("invalid scene: {field} = {value}: {reason}")]
+    Invalid {
+        /// Path of the offending field, e.g. `arm.pairs[3].upper.mass`.
+        field: String,
+        /// The offending value as text.
+        value: String,
+        /// What is expected instead.
+        reason: String,
+    },
+    /// An override names a constant that does not exist.
+    #[error("unknown constant {name:?} (known: {known})")]
+    UnknownConstant {
+        /// The requested name.
+        name: String,
+        /// The known names, comma-separated.
+        known: String,
+    },
+    /// The scene could not be written in the named format.
+    #[error("cannot write {format} scene: {message}")]
+    Write {
+        /// `toml` or `json`.
+        format: &'static str,
+        /// The serializer's message.
+        message: String,
+    },
+}
+
+impl SceneError {
+    /// Shorthand for [`SceneError::Invalid`].
+    pub fn invalid(
+        field: impl Into<String>,
+        value: impl ToString,
+        reason: impl Into<String>,
+    ) -> Self {
+        SceneError::Invalid {
+            field: field.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+}
+
+/// Why an [`Env`](crate::Env) call was refused. The env is unchanged after any of these.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum EnvError {
+    /// `step` before the first `reset`.
+    #[error("no episode is running: call reset first")]
+    NoEpisode,
+    /// `step` after the episode terminated or was truncated.
+    #[error("the episode is over (terminated or truncated): call reset to start a new one")]
+    EpisodeOver,
+    /// The action vector has the wrong length.
+    #[error("action has {got} values, expected {expected}")]
+    ActionLength {
+        /// Values received.
+        got: usize,
+        /// Values expected (3 per compartment).
+        expected: usize,
+    },
+    /// An action component is NaN or infinite.
+    #[error("action[{index}] is {value}, expected a finite number in [0, 1]")]
+    ActionNotFinite {
+        /// Index of the component.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// An action component lies outside [0, 1].
+    #[error("action[{index}] is {value}, expected a value in [0, 1]")]
+    ActionOutOfRange {
+        /// Index of the component.
+        index: usize,
+        /// The value.
+        value: f64,
+    },
+    /// A state given to `set_state` does not fit this env.
+    #[error("invalid state: {field}: {reason}")]
+    InvalidState {
+        /// The offending field.
+        field: String,
+        /// What is wrong and what was expected.
+        reason: String,
+    },
+    /// Reset options that do not fit this env.
+    #[error("invalid reset options: {field}: {reason}")]
+    InvalidOptions {
+        /// The offending field.
+        field: String,
+        /// What is wrong and what was expected.
+        reason: String,
+    },
+}

@@ -1,0 +1,99 @@
+//! Classic fourth-order Runge–Kutta with a fixed step.
+//!
+//! The arithmetic follows the 2006 program element by element (`y + (h/2) k1`, …, and
+//! `y + (h/6)(((k1 + 2 k2) + 2 k3) + k4)`), so that the legacy variant rounds the same way.
+
+use super::{Integrator, OdeSystem};
+
+/// RK4 with preallocated stage buffers.
+#[derive(Debug, Clone)]
+pub struct Rk4 {
+    k1: Vec<f64>,
+    k2: Vec<f64>,
+    k3: Vec<f64>,
+    k4: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl Rk4 {
+    /// Buffers for a state of length `dim`.
+    pub fn new(dim: usize) -> Self {
+        let z = vec![0.0; dim];
+        Rk4 {
+            k1: z.clone(),
+            k2: z.clone(),
+            k3: z.clone(),
+            k4: z.clone(),
+            tmp: z,
+        }
+    }
+
+    /// One step of length `h`.
+    pub fn step<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64) {
+        let half = h / 2.0;
+        let sixth = h / 6.0;
+        sys.derivative(y, &mut self.k1);
+        for ((t, y), k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k1) {
+            *t = y + half * k;
+        }
+        sys.derivative(&self.tmp, &mut self.k2);
+        for ((t, y), k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k2) {
+            *t = y + half * k;
+        }
+        sys.derivative(&self.tmp, &mut self.k3);
+        for ((t, y), k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k3) {
+            *t = y + h * k;
+        }
+        sys.derivative(&self.tmp, &mut self.k4);
+        for (i, y) in y.iter_mut().enumerate() {
+            let sum = ((self.k1[i] + 2.0 * self.k2[i]) + 2.0 * self.k3[i]) + self.k4[i];
+            *y += sixth * sum;
+        }
+    }
+}
+
+impl Integrator for Rk4 {
+    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
+        for _ in 0..steps {
+            self.step(sys, y, h);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y' = -y, whose exact solution is e^{-t}.
+    struct Decay;
+    impl OdeSystem for Decay {
+        fn dim(&self) -> usize {
+            1
+        }
+        fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
+            dy[0] = -y[0];
+        }
+    }
+
+    #[test]
+    fn one_step_matches_the_fourth_order_taylor_polynomial() {
+        let mut rk = Rk4::new(1);
+        let mut y = [1.0];
+        rk.step(&mut Decay, &mut y, 0.1);
+        let h: f64 = 0.1;
+        let taylor = 1.0 - h + h * h / 2.0 - h.powi(3) / 6.0 + h.powi(4) / 24.0;
+        assert!((y[0] - taylor).abs() < 1e-15);
+    }
+
+    #[test]
+    fn global_error_falls_sixteenfold_when_the_step_halves() {
+        let err = |steps: u32| {
+            let mut rk = Rk4::new(1);
+            let mut y = [1.0];
+            rk.advance(&mut Decay, &mut y, 1.0 / steps as f64, steps);
+            (y[0] - (-1.0f64).exp()).abs()
+        };
+        let ratio = err(10) / err(20);
+        assert!((ratio - 16.0).abs() < 1.0, "ratio {ratio}");
+    }
+}

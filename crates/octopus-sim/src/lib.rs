@@ -1,0 +1,51 @@
+//! # octopus-sim
+//!
+//! The 2-D octopus arm of the 2006 reinforcement-learning benchmark as a library with no I/O:
+//! point-mass nodes joined by muscles, compartment pressure, gravity, buoyancy, quadratic fluid
+//! friction, inter-particle repulsion, a base pair constrained to a circle, food, a mouth and
+//! targets, integrated with RK4.
+//!
+//! Two model variants are data in the [`Scene`]: `described` (the physics description, word
+//! for word; the default) and `legacy` (what the 2006 program really computes, so that published
+//! results reproduce). See `docs/MODEL.md` in the repository for every difference.
+//!
+//! # Layout
+//! - [`scene`]: the serde scene type, validation, TOML/JSON/2006-XML I/O, built-ins, generator.
+//! - [`forces`]: one file per force term; [`dynamics`] assembles the terms a scene needs.
+//! - [`integrators`]: the integrator interface and RK4.
+//! - [`task`]: food and target task trackers.
+//! - [`env`]: the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
+//!
+//! # Example
+//! ```
+//! use octopus_sim::{Env, ResetOptions, Scene};
+//! let mut env = Env::new(Scene::builtin("target")?)?;
+//! env.reset(Some(1), &ResetOptions::default())?;
+//! let n = env.spec().action_space.len();
+//! let out = env.step(&vec![1.0; n])?;
+//! println!("reward {} after one action", out.reward);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+#![deny(missing_docs)]
+
+pub mod bodies;
+pub mod constants;
+pub mod dynamics;
+pub mod env;
+pub mod error;
+pub mod forces;
+pub mod integrators;
+pub mod laws;
+pub mod math;
+pub mod scene;
+pub mod task;
+
+pub use constants::Constants;
+pub use env::{
+    BoxSpace, EndReason, Env, EnvSpec, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo,
+    StepOutcome,
+};
+pub use error::{EnvError, SceneError};
+pub use laws::{BaseLaw, FrictionLaw, LawOverrides, Laws, MuscleLaw, PressureLaw, Variant};
+pub use scene::{ArmGenerator, Scene, BUILTIN_SCENES, DEFAULT_SCENE};
+pub use task::TaskState;
