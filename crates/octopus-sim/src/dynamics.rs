@@ -147,11 +147,11 @@ impl Dynamics {
             _ => {}
         }
         if k.repulsion_constant != 0.0 {
-            terms.push(ForceTerm::Repulsion(Repulsion {
-                k: k.repulsion_constant,
-                power: k.repulsion_power,
-                threshold: k.repulsion_threshold,
-            }));
+            terms.push(ForceTerm::Repulsion(Repulsion::new(
+                k.repulsion_constant,
+                k.repulsion_power,
+                k.repulsion_threshold,
+            )));
         }
         if k.gravity != 0.0 {
             terms.push(ForceTerm::Gravity(Gravity { g: k.gravity }));
@@ -193,7 +193,7 @@ impl Dynamics {
     /// Computes every force for the currently loaded state.
     pub fn compute_forces(&mut self) {
         self.bodies.force.fill(nalgebra::Vector2::zeros());
-        for t in &self.terms {
+        for t in &mut self.terms {
             t.apply(&mut self.bodies, &self.activation);
         }
     }

@@ -35,7 +35,7 @@ proptest! {
         for (i, (x, y)) in pts.iter().enumerate() {
             b.pos[i] = Vec2::new(*x, *y);
         }
-        Repulsion { k: 0.04, power: 2.3, threshold: 0.7 }.apply(&mut b);
+        Repulsion::new(0.04, 2.3, 0.7).apply(&mut b);
         let total: Vec2 = b.force.iter().sum();
         let scale: f64 = b.force.iter().map(|f| f.norm()).sum::<f64>().max(1.0);
         prop_assert!(total.norm() <= 1e-12 * scale, "net force {total:?}");

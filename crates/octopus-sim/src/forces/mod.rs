@@ -41,7 +41,7 @@ pub enum ForceTerm {
 impl ForceTerm {
     /// Adds this term's forces to `b`.
     #[inline]
-    pub fn apply(&self, b: &mut Bodies, activation: &[f64]) {
+    pub fn apply(&mut self, b: &mut Bodies, activation: &[f64]) {
         match self {
             ForceTerm::Pressure(t) => t.apply(b),
             ForceTerm::Muscles(t) => t.apply(b, activation),
