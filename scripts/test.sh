@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# Runs every test of the repository: formatting, lints, the Rust tests (debug, plus a release-mode
+# determinism run), then the Python client's unit tests and the integration tests against the real
+# server binary, in a virtual environment of their own (.venv, created on first use).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+step() { printf '\n==> %s\n' "$*"; }
+
+step "cargo fmt --check"
+cargo fmt --all -- --check
+
+step "cargo clippy (all targets, warnings are errors)"
+cargo clippy --workspace --all-targets -- -D warnings
+
+step "cargo test (workspace)"
+cargo test --workspace
+
+step "release-mode determinism and legacy agreement"
+cargo test --release -p octopus-sim --test env --test legacy_agreement
+
+step "build the server binary (release)"
+cargo build --release -p octopus-cli
+
+step "python virtual environment with the client"
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --upgrade pip
+.venv/bin/python -m pip install --quiet -e 'clients/python[gym,test]'
+
+step "python tests (client unit tests and integration tests)"
+OCTOPUS_BIN="$PWD/target/release/octopus" .venv/bin/python -m pytest -q clients/python/tests tests
