@@ -1,0 +1,136 @@
+//! `octopus`: the octopus arm command line.
+//!
+//! Parses arguments, sets up logging and hands over to
+//! [`octopus_server::server::run`] (mini-redis `src/bin/server.rs`).
+//! Exit codes: 0 success, 1 runtime failure (e.g. the port is taken),
+//! 2 bad usage (clap's own errors, or an unknown `--scene`).
+#![deny(missing_docs)]
+
+mod args;
+
+use anyhow::Context as _;
+use args::{Cli, Command, ServeArgs};
+use clap::Parser;
+use std::io::{IsTerminal, Write};
+use std::process::ExitCode;
+use tracing_subscriber::EnvFilter;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Scenes => {
+            let mut out = std::io::stdout().lock();
+            for name in octopus_sim::BUILTIN_SCENES {
+                if let Err(e) = writeln!(out, "{name}") {
+                    return io_exit(&e);
+                }
+            }
+            ExitCode::SUCCESS
+        }
+        Command::Serve(args) => serve(args),
+    }
+}
+
+/// Runs the server until SIGINT or SIGTERM.
+fn serve(args: ServeArgs) -> ExitCode {
+    if let Err(e) = init_logging(args.log_level.as_deref()) {
+        eprintln!("octopus: {e:#}");
+        return ExitCode::from(2);
+    }
+    let config = args.config();
+    if let Err(e) = config.validate() {
+        eprintln!("octopus: {e}");
+        return ExitCode::from(2);
+    }
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("octopus: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(serve_async(&args, config)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // A closed stdout (e.g. `octopus serve | head -1`) is not a failure.
+            if let Some(io) = e.downcast_ref::<std::io::Error>() {
+                if io.kind() == std::io::ErrorKind::BrokenPipe {
+                    return ExitCode::SUCCESS;
+                }
+            }
+            eprintln!("octopus: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn serve_async(args: &ServeArgs, config: octopus_server::Config) -> anyhow::Result<()> {
+    // Install the signal handlers before announcing the address: a client
+    // (or test) may signal as soon as it reads the line, and a signal that
+    // arrives before the handler exists would kill the process outright.
+    let shutdown = shutdown_signal().context("cannot install signal handlers")?;
+    let listener = tokio::net::TcpListener::bind((args.bind.as_str(), args.port))
+        .await
+        .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))?;
+    let addr = listener.local_addr()?;
+    // Scripts and tests read the port from this line (`--port 0`), so it
+    // comes first and is flushed at once.
+    {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "listening on {addr}")?;
+        out.flush()?;
+    }
+    octopus_server::server::run(listener, config, shutdown).await?;
+    Ok(())
+}
+
+/// Registers SIGINT and SIGTERM now and returns a future that completes on
+/// the first of them.
+#[cfg(unix)]
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut interrupt = signal(SignalKind::interrupt())?;
+    let mut terminate = signal(SignalKind::terminate())?;
+    Ok(async move {
+        tokio::select! {
+            _ = interrupt.recv() => tracing::info!("received SIGINT"),
+            _ = terminate.recv() => tracing::info!("received SIGTERM"),
+        }
+    })
+}
+
+/// Ctrl-C only where there are no Unix signals.
+#[cfg(not(unix))]
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    Ok(async {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            tracing::info!("received Ctrl-C");
+        }
+    })
+}
+
+/// Logs to stderr; `--log-level` wins over RUST_LOG, and `info` is the default.
+fn init_logging(level: Option<&str>) -> anyhow::Result<()> {
+    let filter = match level {
+        Some(level) => {
+            EnvFilter::try_new(level).with_context(|| format!("invalid --log-level {level:?}"))?
+        }
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        // Colour codes only help a person at a terminal, not a log file.
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    Ok(())
+}
+
+fn io_exit(e: &std::io::Error) -> ExitCode {
+    if e.kind() == std::io::ErrorKind::BrokenPipe {
+        ExitCode::SUCCESS
+    } else {
+        eprintln!("octopus: {e}");
+        ExitCode::FAILURE
+    }
+}

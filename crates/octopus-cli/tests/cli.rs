@@ -1,0 +1,215 @@
+//! The `octopus` binary end to end: flags, the first stdout line, signals
+//! and exit codes.
+
+use serde_json::{json, Value};
+use std::io::{BufRead, BufReader, Write};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn octopus() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_octopus"))
+}
+
+/// A running `octopus serve` and the address it printed.
+struct Served {
+    child: Child,
+    addr: String,
+}
+
+impl Served {
+    fn start(args: &[&str]) -> Served {
+        let mut child = octopus()
+            .arg("serve")
+            .args(["--port", "0"])
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("spawn octopus");
+        let stdout = child.stdout.take().expect("stdout");
+        let mut first = String::new();
+        BufReader::new(stdout)
+            .read_line(&mut first)
+            .expect("read first line");
+        let addr = first
+            .trim_end()
+            .strip_prefix("listening on ")
+            .unwrap_or_else(|| panic!("unexpected first line {first:?}"))
+            .to_string();
+        assert!(addr.starts_with("127.0.0.1:"), "{addr}");
+        Served { child, addr }
+    }
+
+    fn connect(&self) -> (BufReader<TcpStream>, TcpStream) {
+        let s = TcpStream::connect(&self.addr).expect("connect");
+        s.set_read_timeout(Some(Duration::from_secs(30)))
+            .expect("timeout");
+        (BufReader::new(s.try_clone().expect("clone")), s)
+    }
+
+    fn signal(&self, sig: &str) {
+        let status = Command::new("kill")
+            .args([sig, &self.child.id().to_string()])
+            .status()
+            .expect("run kill");
+        assert!(status.success());
+    }
+
+    /// Waits for the exit and returns the code.
+    fn wait(mut self) -> Option<i32> {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            if let Some(status) = self.child.try_wait().expect("wait") {
+                return status.code();
+            }
+            if Instant::now() > deadline {
+                let _ = self.child.kill();
+                panic!("octopus did not exit after the signal");
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+}
+
+impl Drop for Served {
+    fn drop(&mut self) {
+        // Never leave a server behind when a test fails.
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn request(r: &mut BufReader<TcpStream>, w: &mut TcpStream, v: Value) -> Value {
+    writeln!(w, "{v}").expect("write");
+    let mut line = String::new();
+    r.read_line(&mut line).expect("read");
+    serde_json::from_str(&line).unwrap_or_else(|e| panic!("{e}: {line:?}"))
+}
+
+#[test]
+fn serve_prints_the_address_and_stops_on_sigterm() {
+    let served = Served::start(&["--log-level", "warn"]);
+    let (mut r, mut w) = served.connect();
+    let reply = request(
+        &mut r,
+        &mut w,
+        json!({"id": 1, "type": "hello", "data": {"protocol": 1}}),
+    );
+    assert_eq!(reply["data"]["server"], "octopus-arm");
+    served.signal("-TERM");
+    let mut line = String::new();
+    r.read_line(&mut line).expect("read");
+    let v: Value = serde_json::from_str(&line).expect("json");
+    assert_eq!(v["error"]["code"], "shutting_down");
+    assert_eq!(served.wait(), Some(0));
+}
+
+#[test]
+fn sigint_also_stops_it() {
+    let served = Served::start(&[]);
+    served.signal("-INT");
+    assert_eq!(served.wait(), Some(0));
+}
+
+#[test]
+fn flags_reach_the_server() {
+    let served = Served::start(&[
+        "--scene",
+        "target",
+        "--max-connections",
+        "3",
+        "--idle-timeout",
+        "0",
+        "--max-compartments",
+        "50",
+        "--max-food",
+        "7",
+        "--max-targets",
+        "8",
+    ]);
+    let (mut r, mut w) = served.connect();
+    let d = request(
+        &mut r,
+        &mut w,
+        json!({"type": "hello", "data": {"protocol": 1}}),
+    )["data"]
+        .clone();
+    assert_eq!(d["default_scene"], "target");
+    assert_eq!(
+        d["limits"],
+        json!({"max_line_bytes": 1048576, "max_compartments": 50, "max_food": 7,
+               "max_targets": 8, "max_connections": 3, "idle_timeout_s": 0})
+    );
+    let spec = request(&mut r, &mut w, json!({"type": "make"}))["data"]["spec"].clone();
+    assert_eq!(spec["scene"], "target");
+    served.signal("-TERM");
+    assert_eq!(served.wait(), Some(0));
+}
+
+#[test]
+fn unknown_default_scene_is_a_usage_error() {
+    let out = octopus()
+        .args(["serve", "--port", "0", "--scene", "kraken"])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(
+        out.stdout.is_empty(),
+        "nothing on stdout before the listening line"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("kraken") && err.contains("food"), "{err}");
+}
+
+#[test]
+fn bad_flags_are_usage_errors() {
+    for args in [
+        &["serve", "--port", "70000"][..],
+        &["serve", "--max-connections", "0"],
+        &["serve", "--nope"],
+    ] {
+        let out = octopus().args(args).output().expect("run");
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+    }
+}
+
+#[test]
+fn port_in_use_is_a_runtime_error() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let port = taken.local_addr().expect("addr").port().to_string();
+    let out = octopus()
+        .args(["serve", "--port", &port])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot listen"));
+}
+
+#[test]
+fn help_lists_the_flags_and_scenes_lists_names() {
+    let out = octopus().args(["serve", "--help"]).output().expect("run");
+    assert!(out.status.success());
+    let help = String::from_utf8_lossy(&out.stdout);
+    for flag in [
+        "--bind",
+        "--port",
+        "--scene",
+        "--log-level",
+        "--max-connections",
+        "--idle-timeout",
+        "--max-compartments",
+        "--max-food",
+        "--max-targets",
+    ] {
+        assert!(help.contains(flag), "{flag} missing from help");
+    }
+    assert!(help.contains("7350"));
+    let out = octopus().arg("scenes").output().expect("run");
+    assert!(out.status.success());
+    let names: Vec<String> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(String::from)
+        .collect();
+    assert_eq!(names, octopus_sim::BUILTIN_SCENES);
+}

@@ -1,0 +1,54 @@
+//! `hello`: optional handshake.
+//!
+//! # Format
+//!
+//! ```text
+//! {"id":1,"type":"hello","data":{"protocol":1,"client":"demo"}}
+//! {"id":1,"type":"hello","data":{"server":"octopus-arm","version":"0.1.0","protocol":1,"session":1,"scenes":[..],"default_scene":"food","capabilities":[..],"limits":{..}}}
+//! ```
+
+use super::Context;
+use crate::error::{ErrorCode, ProtoError};
+use crate::limits::MAX_LINE_BYTES;
+use crate::protocol::{
+    HelloReply, HelloRequest, LimitsInfo, ReplyBody, CAPABILITIES, PROTOCOL_VERSION, SERVER_NAME,
+    SERVER_VERSION,
+};
+
+impl HelloRequest {
+    /// Checks the version and describes the server. Needs no simulation, so
+    /// it runs on the handler task.
+    pub(crate) fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+        if self.protocol != PROTOCOL_VERSION {
+            return Err(ProtoError::new(
+                ErrorCode::VersionMismatch,
+                format!(
+                    "client speaks protocol {}, this server speaks protocol {PROTOCOL_VERSION}",
+                    self.protocol
+                ),
+            ));
+        }
+        tracing::info!(client = self.client.as_deref().unwrap_or(""), "hello");
+        let config = ctx.config;
+        Ok(ReplyBody::Hello(HelloReply {
+            server: SERVER_NAME.to_string(),
+            version: SERVER_VERSION.to_string(),
+            protocol: PROTOCOL_VERSION,
+            session: ctx.session_id,
+            scenes: octopus_sim::BUILTIN_SCENES
+                .iter()
+                .map(|s| s.to_string())
+                .collect(),
+            default_scene: config.default_scene.clone(),
+            capabilities: CAPABILITIES.iter().map(|s| s.to_string()).collect(),
+            limits: LimitsInfo {
+                max_line_bytes: MAX_LINE_BYTES,
+                max_compartments: config.max_compartments,
+                max_food: config.max_food,
+                max_targets: config.max_targets,
+                max_connections: config.max_connections,
+                idle_timeout_s: config.idle_timeout_s(),
+            },
+        }))
+    }
+}

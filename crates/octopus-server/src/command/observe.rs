@@ -1,0 +1,24 @@
+//! `observe`: the current observation.
+//!
+//! # Format
+//!
+//! ```text
+//! {"id":5,"type":"observe"}
+//! {"id":5,"type":"observe","data":{"observation":[..]}}
+//! ```
+
+use super::Context;
+use crate::error::ProtoError;
+use crate::protocol::{ObserveReply, ReplyBody};
+
+/// Reads the observation on the simulation thread (the env lives there).
+pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+    ctx.sim
+        .call(|session| {
+            let env = session.env()?;
+            Ok(ReplyBody::Observe(ObserveReply {
+                observation: env.observation().to_vec(),
+            }))
+        })
+        .await
+}

@@ -1,0 +1,140 @@
+//! Line framing over a TCP stream, with a length cap.
+//!
+//! As in mini-redis, a [`Connection`] owns a read buffer and a buffered
+//! writer. [`Connection::read_line`] returns the next complete line; a
+//! partial line just means "read more" (`Ok(None)` from the internal
+//! `parse_line`), never an error. Unlike mini-redis we cap the frame length,
+//! because a peer that never sends `\n` would otherwise grow the buffer
+//! without bound.
+
+use bytes::{Buf, BytesMut};
+use std::io;
+use tokio::io::{AsyncReadExt, AsyncWriteExt, BufWriter};
+use tokio::net::TcpStream;
+
+/// Why no line could be read. `TooLarge` and `NotUtf8` are broken frames:
+/// the caller replies and closes, because the stream position is lost.
+#[derive(Debug, thiserror::Error)]
+pub enum FrameError {
+    /// The line exceeds the cap.
+    #[error("request line is longer than {max} bytes")]
+    TooLarge {
+        /// The cap in bytes.
+        max: usize,
+    },
+    /// The line is not valid UTF-8.
+    #[error("request line is not valid UTF-8: {0}")]
+    NotUtf8(#[from] std::str::Utf8Error),
+    /// The socket failed.
+    #[error("I/O error: {0}")]
+    Io(#[from] io::Error),
+}
+
+/// A framed connection: reads `\n`-terminated lines, writes lines.
+#[derive(Debug)]
+pub struct Connection {
+    stream: BufWriter<TcpStream>,
+    buffer: BytesMut,
+    /// How many leading bytes of `buffer` are known to hold no `\n`, so a
+    /// long line arriving in many reads is scanned once, not once per read.
+    searched: usize,
+    max_line: usize,
+}
+
+impl Connection {
+    /// Wraps a socket; lines longer than `max_line` bytes are refused.
+    pub fn new(socket: TcpStream, max_line: usize) -> Connection {
+        Connection {
+            stream: BufWriter::new(socket),
+            // 8 KiB covers a typical step request; big inline scenes grow it.
+            buffer: BytesMut::with_capacity(8 * 1024),
+            searched: 0,
+            max_line,
+        }
+    }
+
+    /// Reads the next line without its `\n` (and without a `\r` right before
+    /// it). `Ok(None)` means the peer closed the connection; a partial line
+    /// left at that point is dropped, since it can never be completed.
+    ///
+    /// Cancel safe: bytes read so far stay in the buffer, so this can sit in
+    /// a `select!` next to the shutdown signal and the idle timer.
+    pub async fn read_line(&mut self) -> Result<Option<String>, FrameError> {
+        loop {
+            if let Some(line) = self.parse_line()? {
+                return Ok(Some(line));
+            }
+            if 0 == self.stream.read_buf(&mut self.buffer).await? {
+                if !self.buffer.is_empty() {
+                    tracing::debug!(bytes = self.buffer.len(), "peer closed with a partial line");
+                }
+                return Ok(None);
+            }
+        }
+    }
+
+    /// Takes one complete line out of the buffer, if there is one.
+    fn parse_line(&mut self) -> Result<Option<String>, FrameError> {
+        let Some(pos) = memchr(b'\n', &self.buffer[self.searched..]).map(|p| p + self.searched)
+        else {
+            self.searched = self.buffer.len();
+            // No terminator yet. Refuse as soon as the buffer can no longer
+            // hold a legal line, instead of reading the rest of it.
+            if self.buffer.len() > self.max_line {
+                return Err(FrameError::TooLarge { max: self.max_line });
+            }
+            return Ok(None);
+        };
+        if pos > self.max_line {
+            return Err(FrameError::TooLarge { max: self.max_line });
+        }
+        let raw = self.buffer.split_to(pos);
+        self.buffer.advance(1); // the '\n'
+        self.searched = 0;
+        let raw = match raw.as_ref() {
+            [head @ .., b'\r'] => head,
+            all => all,
+        };
+        let line = std::str::from_utf8(raw)?;
+        Ok(Some(line.to_owned()))
+    }
+
+    /// Writes one line (a `\n` is appended) and flushes it.
+    pub async fn write_line(&mut self, line: &[u8]) -> io::Result<()> {
+        self.stream.write_all(line).await?;
+        self.stream.write_all(b"\n").await?;
+        self.stream.flush().await
+    }
+
+    /// Closes the sending side so the peer sees end of stream after the last
+    /// reply, rather than a reset.
+    pub async fn shutdown(&mut self) -> io::Result<()> {
+        self.stream.shutdown().await
+    }
+
+    /// Closes gracefully: shuts down the sending side, then reads and drops
+    /// whatever the peer still sends until it closes too, for at most `max`.
+    ///
+    /// NOTE: closing a socket that still has unread input makes the kernel
+    /// send a reset, and the peer may then lose our last line (the
+    /// `too_large` or `close` reply) before reading it. This "lingering
+    /// close" is what HTTP servers do for the same reason.
+    pub async fn linger(&mut self, max: std::time::Duration) {
+        let _ = tokio::time::timeout(max, async {
+            let _ = self.stream.shutdown().await;
+            let mut scratch = [0u8; 8 * 1024];
+            loop {
+                match self.stream.get_mut().read(&mut scratch).await {
+                    Ok(0) | Err(_) => break,
+                    Ok(_) => {}
+                }
+            }
+        })
+        .await;
+    }
+}
+
+/// Position of the first `byte` in `haystack`.
+fn memchr(byte: u8, haystack: &[u8]) -> Option<usize> {
+    haystack.iter().position(|&b| b == byte)
+}

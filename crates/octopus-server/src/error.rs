@@ -1,0 +1,181 @@
+//! Error types: protocol error codes sent to clients, and server errors.
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// The `error.code` of an error reply (PROTOCOL.md section 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    /// The line is not JSON.
+    BadJson,
+    /// The line is not UTF-8; the connection closes.
+    BadFrame,
+    /// The request `type` is unknown.
+    UnknownCommand,
+    /// The request has the wrong shape.
+    BadRequest,
+    /// The `step` action is invalid.
+    BadAction,
+    /// The command needs an environment; send `make` first.
+    NoEnv,
+    /// `step` before the first `reset`.
+    NoEpisode,
+    /// `step` after the episode ended.
+    EpisodeOver,
+    /// `make` named a scene that is not built in.
+    UnknownScene,
+    /// `make` got an inline scene or overrides that do not validate.
+    InvalidScene,
+    /// `hello` asked for another protocol version.
+    VersionMismatch,
+    /// A line over the length limit (closes), or a scene over a limit.
+    TooLarge,
+    /// The server is at its connection limit; the connection closes.
+    Busy,
+    /// The session was idle too long; the connection closes.
+    Timeout,
+    /// A server or simulation bug.
+    Internal,
+    /// The server is stopping; the connection closes.
+    ShuttingDown,
+}
+
+impl ErrorCode {
+    /// Every code, in the order of the protocol's table.
+    pub const ALL: [ErrorCode; 16] = [
+        ErrorCode::BadJson,
+        ErrorCode::BadFrame,
+        ErrorCode::UnknownCommand,
+        ErrorCode::BadRequest,
+        ErrorCode::BadAction,
+        ErrorCode::NoEnv,
+        ErrorCode::NoEpisode,
+        ErrorCode::EpisodeOver,
+        ErrorCode::UnknownScene,
+        ErrorCode::InvalidScene,
+        ErrorCode::VersionMismatch,
+        ErrorCode::TooLarge,
+        ErrorCode::Busy,
+        ErrorCode::Timeout,
+        ErrorCode::Internal,
+        ErrorCode::ShuttingDown,
+    ];
+
+    /// The code as written on the wire, e.g. `"bad_json"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ErrorCode::BadJson => "bad_json",
+            ErrorCode::BadFrame => "bad_frame",
+            ErrorCode::UnknownCommand => "unknown_command",
+            ErrorCode::BadRequest => "bad_request",
+            ErrorCode::BadAction => "bad_action",
+            ErrorCode::NoEnv => "no_env",
+            ErrorCode::NoEpisode => "no_episode",
+            ErrorCode::EpisodeOver => "episode_over",
+            ErrorCode::UnknownScene => "unknown_scene",
+            ErrorCode::InvalidScene => "invalid_scene",
+            ErrorCode::VersionMismatch => "version_mismatch",
+            ErrorCode::TooLarge => "too_large",
+            ErrorCode::Busy => "busy",
+            ErrorCode::Timeout => "timeout",
+            ErrorCode::Internal => "internal",
+            ErrorCode::ShuttingDown => "shutting_down",
+        }
+    }
+}
+
+impl fmt::Display for ErrorCode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// An error that is reported to the client as an error reply.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{code}: {message}")]
+pub struct ProtoError {
+    /// Machine-readable code.
+    pub code: ErrorCode,
+    /// What was wrong and what was expected.
+    pub message: String,
+}
+
+impl ProtoError {
+    /// An error with the given code and message.
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> Self {
+        ProtoError {
+            code,
+            message: message.into(),
+        }
+    }
+
+    /// A `bad_request` error.
+    pub fn bad_request(message: impl Into<String>) -> Self {
+        Self::new(ErrorCode::BadRequest, message)
+    }
+
+    /// A `bad_action` error.
+    pub fn bad_action(message: impl Into<String>) -> Self {
+        Self::new(ErrorCode::BadAction, message)
+    }
+
+    /// An `internal` error.
+    pub fn internal(message: impl Into<String>) -> Self {
+        Self::new(ErrorCode::Internal, message)
+    }
+
+    /// The `no_env` error every environment command shares.
+    pub fn no_env() -> Self {
+        Self::new(
+            ErrorCode::NoEnv,
+            "this session has no environment: send make first",
+        )
+    }
+}
+
+/// Maps the simulation's errors to protocol errors; the sim's messages
+/// already say what was wrong and what was expected.
+impl From<octopus_sim::EnvError> for ProtoError {
+    fn from(e: octopus_sim::EnvError) -> Self {
+        use octopus_sim::EnvError;
+        let code = match &e {
+            EnvError::NoEpisode => ErrorCode::NoEpisode,
+            EnvError::EpisodeOver => ErrorCode::EpisodeOver,
+            EnvError::ActionLength { .. }
+            | EnvError::ActionNotFinite { .. }
+            | EnvError::ActionOutOfRange { .. } => ErrorCode::BadAction,
+            EnvError::InvalidState { .. } | EnvError::InvalidOptions { .. } => {
+                ErrorCode::BadRequest
+            }
+            // `EnvError` is non-exhaustive; a new refusal is still the
+            // client's request being refused, not a server bug.
+            _ => ErrorCode::BadRequest,
+        };
+        let message = match &e {
+            EnvError::NoEpisode => {
+                "no episode has started in this environment: send reset before step".to_string()
+            }
+            EnvError::EpisodeOver => {
+                "the episode is over (terminated or truncated): send reset to start a new one"
+                    .to_string()
+            }
+            EnvError::ActionLength { got, expected } => {
+                format!("action has {got} values, expected {expected}")
+            }
+            other => other.to_string(),
+        };
+        ProtoError::new(code, message)
+    }
+}
+
+/// Errors that stop the server (as opposed to errors reported to a client).
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Socket I/O failed.
+    #[error("I/O error: {0}")]
+    Io(#[from] std::io::Error),
+    /// The configuration is unusable.
+    #[error("invalid configuration: {0}")]
+    Config(String),
+}

@@ -1,0 +1,38 @@
+//! The octopus arm server: protocol v1 over TCP, one simulation per connection.
+//!
+//! Agents connect over TCP and exchange line-delimited JSON (see
+//! `protocol/PROTOCOL.md` in the repository, which is normative). Each
+//! connection is a session that owns its own [`octopus_sim::Env`]; the
+//! CPU-bound simulation runs on a dedicated thread per session so that one big
+//! scene never stalls the async reactor that serves everyone else.
+//!
+//! The layout follows tokio's mini-redis:
+//!
+//! - [`server`]: the accept loop ([`server::run`]) and the per-connection handler.
+//! - [`connection`]: line framing with a length cap.
+//! - [`protocol`]: the wire types (requests, replies, errors), defined once.
+//! - [`command`]: one module per command, each parsing and applying itself.
+//! - [`session`]: the per-session simulation thread and its handle.
+//! - [`shutdown`]: the broadcast shutdown signal.
+//! - [`limits`]: every limit as a documented constant, plus [`Config`].
+//!
+//! ```no_run
+//! # async fn demo() -> Result<(), octopus_server::Error> {
+//! let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
+//! octopus_server::server::run(listener, octopus_server::Config::default(), tokio::signal::ctrl_c()).await
+//! # }
+//! ```
+#![deny(missing_docs)]
+
+pub mod command;
+pub mod connection;
+pub mod error;
+pub mod limits;
+pub mod protocol;
+pub mod server;
+pub mod session;
+pub mod shutdown;
+
+pub use error::{Error, ErrorCode, ProtoError};
+pub use limits::Config;
+pub use protocol::PROTOCOL_VERSION;

@@ -1,0 +1,592 @@
+//! Wire types of protocol v1, defined once for the server, the tests and the
+//! JSON Schemas in `protocol/schema/`.
+//!
+//! A request line is parsed in two stages so that each failure gets the right
+//! error code: first the envelope (`bad_json`, `bad_request`), then the
+//! command's `data` (`unknown_command`, `bad_request`), see
+//! [`Request::parse`].
+
+use crate::command::Command;
+use crate::error::{ErrorCode, ProtoError};
+use octopus_sim::{EnvSpec, EnvState, ResetInfo, ResetOptions, StepInfo};
+use serde::{Deserialize, Serialize, Serializer};
+use serde_json::{Map, Value};
+use std::collections::BTreeMap;
+
+/// The protocol version this server speaks.
+pub const PROTOCOL_VERSION: u64 = 1;
+
+/// The `server` field of the `hello` reply.
+pub const SERVER_NAME: &str = "octopus-arm";
+
+/// The server version reported by `hello`.
+pub const SERVER_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Optional features advertised by `hello` (PROTOCOL.md 4.1).
+pub const CAPABILITIES: &[&str] = &[
+    "inline_scene",
+    "generated_scenes",
+    "overrides",
+    "clamp_actions",
+    "reset_options",
+    "get_state",
+    "set_state",
+    "spec",
+    "pipelining",
+];
+
+/// The top-level fields a request may have.
+const ENVELOPE_FIELDS: &[&str] = &["id", "type", "data"];
+
+/// A request's correlation id: a JSON string, number or `null`, echoed as is.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(transparent)]
+pub struct Id(Value);
+
+impl Id {
+    /// Wraps a JSON value if it is a valid id (string, number or null).
+    pub fn new(value: Value) -> Option<Id> {
+        match value {
+            Value::String(_) | Value::Number(_) | Value::Null => Some(Id(value)),
+            _ => None,
+        }
+    }
+
+    /// The id as JSON.
+    pub fn as_value(&self) -> &Value {
+        &self.0
+    }
+}
+
+/// A parsed request: the optional id and the command with its data.
+#[derive(Debug, Serialize)]
+pub struct Request {
+    /// The correlation id, if the request had one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<Id>,
+    /// The command (`type`) with its arguments (`data`).
+    #[serde(flatten)]
+    pub command: Command,
+}
+
+/// A request line that could not be turned into a [`Request`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RequestError {
+    /// The id to echo, when the envelope got far enough to have a valid one.
+    pub id: Option<Id>,
+    /// What went wrong.
+    pub error: ProtoError,
+}
+
+impl Request {
+    /// Parses one request line (without its line terminator).
+    pub fn parse(line: &str) -> Result<Request, RequestError> {
+        let fail = |id: Option<Id>, error: ProtoError| RequestError { id, error };
+
+        if line.trim().is_empty() {
+            return Err(fail(
+                None,
+                ProtoError::new(
+                    ErrorCode::BadJson,
+                    "empty line: expected one JSON object per line",
+                ),
+            ));
+        }
+        let value: Value = serde_json::from_str(line).map_err(|e| {
+            fail(
+                None,
+                ProtoError::new(
+                    ErrorCode::BadJson,
+                    format!("request is not valid JSON ({e}): expected one JSON object per line"),
+                ),
+            )
+        })?;
+        let Value::Object(mut obj) = value else {
+            return Err(fail(
+                None,
+                ProtoError::bad_request(format!(
+                    "request must be a JSON object, got {}",
+                    json_kind(&value)
+                )),
+            ));
+        };
+
+        // The id comes first so that every later error can echo it.
+        let id = match obj.remove("id") {
+            None => None,
+            Some(v) => match Id::new(v) {
+                Some(id) => Some(id),
+                None => {
+                    return Err(fail(
+                        None,
+                        ProtoError::bad_request(
+                            "`id` must be a string, a number or null".to_string(),
+                        ),
+                    ))
+                }
+            },
+        };
+        if let Some(unknown) = obj.keys().find(|k| !ENVELOPE_FIELDS.contains(&k.as_str())) {
+            return Err(fail(
+                id,
+                ProtoError::bad_request(format!(
+                    "unknown top-level field `{unknown}`: a request has only `id`, `type` and `data`"
+                )),
+            ));
+        }
+        let kind = match obj.remove("type") {
+            Some(Value::String(s)) => s,
+            Some(other) => {
+                return Err(fail(
+                    id,
+                    ProtoError::bad_request(format!(
+                        "`type` must be a string naming the command, got {}",
+                        json_kind(&other)
+                    )),
+                ))
+            }
+            None => {
+                return Err(fail(
+                    id,
+                    ProtoError::bad_request(
+                        "missing field `type`: expected the command name, e.g. \"step\"",
+                    ),
+                ))
+            }
+        };
+        let data = match obj.remove("data") {
+            None | Some(Value::Null) => Map::new(),
+            Some(Value::Object(map)) => map,
+            Some(other) => {
+                return Err(fail(
+                    id,
+                    ProtoError::bad_request(format!(
+                        "`data` must be an object, got {}",
+                        json_kind(&other)
+                    )),
+                ))
+            }
+        };
+        match Command::from_parts(&kind, data) {
+            Ok(command) => Ok(Request { id, command }),
+            Err(error) => Err(fail(id, error)),
+        }
+    }
+}
+
+/// "an array", "a string", ... for error messages.
+pub(crate) fn json_kind(v: &Value) -> &'static str {
+    match v {
+        Value::Null => "null",
+        Value::Bool(_) => "a boolean",
+        Value::Number(_) => "a number",
+        Value::String(_) => "a string",
+        Value::Array(_) => "an array",
+        Value::Object(_) => "an object",
+    }
+}
+
+/// Deserializes a command's `data` into its type, mapping serde's message
+/// (which names the unknown or mistyped field) to `bad_request`.
+pub(crate) fn parse_data<T: serde::de::DeserializeOwned>(
+    command: &str,
+    data: Map<String, Value>,
+) -> Result<T, ProtoError> {
+    serde_json::from_value(Value::Object(data))
+        .map_err(|e| ProtoError::bad_request(format!("invalid `{command}` data: {e}")))
+}
+
+/// `data` of commands that take no arguments (`observe`, `get_state`,
+/// `spec`, `close`); any field is refused.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Empty {}
+
+/// `hello` request data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HelloRequest {
+    /// The protocol version the client speaks.
+    pub protocol: u64,
+    /// Free-form client name, logged.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub client: Option<String>,
+}
+
+/// The scene of a `make` request: a built-in name or an inline scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(
+    untagged,
+    expecting = "a scene name (string) or an inline scene (object)"
+)]
+pub enum SceneRef {
+    /// A built-in scene name.
+    Name(String),
+    /// An inline scene in `octopus_sim::Scene`'s JSON form, parsed by the
+    /// simulation thread (parsing and validating can be costly).
+    Inline(Map<String, Value>),
+}
+
+/// `make` request data.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MakeRequest {
+    /// Scene to build; `None` = the server's default scene.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scene: Option<SceneRef>,
+    /// Scene constants to override, by snake_case name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub overrides: Option<BTreeMap<String, f64>>,
+    /// Clamp finite out-of-range actions instead of refusing them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clamp_actions: Option<bool>,
+}
+
+/// A reset seed: any integer in 0 ..= 2^64 - 1.
+///
+/// Deserialized by hand so that `-1`, `1.5`, `1e3` and `2^64` all get one
+/// clear message instead of serde's generic ones.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(transparent)]
+pub struct Seed(pub u64);
+
+impl<'de> Deserialize<'de> for Seed {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let v = Value::deserialize(d)?;
+        match &v {
+            Value::Number(n) if n.is_u64() => n.as_u64().map(Seed).ok_or_else(|| seed_error(&v)),
+            _ => Err(seed_error(&v)),
+        }
+    }
+}
+
+fn seed_error<E: serde::de::Error>(v: &Value) -> E {
+    E::custom(format!(
+        "seed must be an integer from 0 to {}, got {v}",
+        u64::MAX
+    ))
+}
+
+/// `reset` request data.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetRequest {
+    /// Seed for the episode; `None` lets the environment choose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<Seed>,
+    /// Reset options of the simulation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub options: Option<ResetOptions>,
+}
+
+/// `step` request data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepRequest {
+    /// The action, one value per action dimension.
+    ///
+    /// Kept as raw JSON values so that a `null` or a string element is a
+    /// `bad_action` naming its index (checked in `command::step`) rather than
+    /// a generic deserialization error.
+    pub action: Vec<Value>,
+}
+
+/// `set_state` request data.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SetStateRequest {
+    /// A state from `get_state`.
+    pub state: EnvState,
+}
+
+/// The limits object of the `hello` reply.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct LimitsInfo {
+    /// [`crate::limits::MAX_LINE_BYTES`].
+    pub max_line_bytes: usize,
+    /// Maximum compartments per scene.
+    pub max_compartments: usize,
+    /// Maximum food items per scene.
+    pub max_food: usize,
+    /// Maximum targets per scene.
+    pub max_targets: usize,
+    /// Maximum concurrent sessions.
+    pub max_connections: usize,
+    /// Idle timeout in seconds, `0` = none.
+    pub idle_timeout_s: u64,
+}
+
+/// `hello` reply data.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HelloReply {
+    /// Always [`SERVER_NAME`].
+    pub server: String,
+    /// [`SERVER_VERSION`].
+    pub version: String,
+    /// [`PROTOCOL_VERSION`].
+    pub protocol: u64,
+    /// This connection's session id.
+    pub session: u64,
+    /// Built-in scene names.
+    pub scenes: Vec<String>,
+    /// The scene `make` uses by default.
+    pub default_scene: String,
+    /// [`CAPABILITIES`].
+    pub capabilities: Vec<String>,
+    /// The limits in force.
+    pub limits: LimitsInfo,
+}
+
+/// `make` and `spec` reply data.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpecReply {
+    /// The environment's spec; unbounded limits serialize as `null`.
+    pub spec: EnvSpec,
+}
+
+/// `reset` reply data.
+#[derive(Debug, Clone, Serialize)]
+pub struct ResetReply {
+    /// The first observation.
+    pub observation: Vec<f64>,
+    /// Seed and episode number.
+    pub info: ResetInfo,
+}
+
+/// `step` reply data.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepReply {
+    /// The observation after the action.
+    pub observation: Vec<f64>,
+    /// The reward; a non-finite reward is written as `null`.
+    #[serde(serialize_with = "finite_or_null")]
+    pub reward: f64,
+    /// The task ended.
+    pub terminated: bool,
+    /// The time limit was reached.
+    pub truncated: bool,
+    /// Per-step details.
+    pub info: StepInfo,
+}
+
+/// `observe` reply data.
+#[derive(Debug, Clone, Serialize)]
+pub struct ObserveReply {
+    /// The current observation.
+    pub observation: Vec<f64>,
+}
+
+/// `get_state` reply data.
+#[derive(Debug, Clone, Serialize)]
+pub struct StateReply {
+    /// The opaque simulation state.
+    pub state: EnvState,
+}
+
+/// A success reply's `type` and `data`.
+#[derive(Debug, Clone, Serialize)]
+#[serde(tag = "type", content = "data", rename_all = "snake_case")]
+pub enum ReplyBody {
+    /// `hello`.
+    Hello(HelloReply),
+    /// `make`.
+    Make(SpecReply),
+    /// `reset`.
+    Reset(ResetReply),
+    /// `step`.
+    Step(StepReply),
+    /// `observe`.
+    Observe(ObserveReply),
+    /// `get_state`.
+    GetState(StateReply),
+    /// `set_state`.
+    SetState(Empty),
+    /// `spec`.
+    Spec(SpecReply),
+    /// `close`.
+    Close(Empty),
+}
+
+/// The `error` object of an error reply.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct ErrorBody {
+    /// Machine-readable code.
+    pub code: ErrorCode,
+    /// What was wrong and what was expected.
+    pub message: String,
+}
+
+/// A success reply: `{"id":..,"type":..,"data":{..}}`.
+#[derive(Debug, Clone, Serialize)]
+pub struct SuccessReply {
+    /// Echoed id.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<Id>,
+    /// Type and data.
+    #[serde(flatten)]
+    pub body: ReplyBody,
+}
+
+/// An error reply: `{"id":..,"error":{"code":..,"message":..}}`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ErrorReply {
+    /// Echoed id.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub id: Option<Id>,
+    /// The error.
+    pub error: ErrorBody,
+}
+
+/// One reply line.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum Reply {
+    /// A success reply (boxed: it is much larger than an error).
+    Ok(Box<SuccessReply>),
+    /// An error reply.
+    Err(ErrorReply),
+}
+
+impl Reply {
+    /// A success reply.
+    pub fn ok(id: Option<Id>, body: ReplyBody) -> Reply {
+        Reply::Ok(Box::new(SuccessReply { id, body }))
+    }
+
+    /// An error reply.
+    pub fn error(id: Option<Id>, error: ProtoError) -> Reply {
+        Reply::Err(ErrorReply {
+            id,
+            error: ErrorBody {
+                code: error.code,
+                message: error.message,
+            },
+        })
+    }
+
+    /// Serializes the reply as one line without the terminating `\n`.
+    ///
+    /// NOTE: this is where the "no non-finite number on the wire" rule is
+    /// enforced: serde_json writes every non-finite `f64` as `null` (so
+    /// unbounded space limits become `null`), and compact output guarantees
+    /// no raw newline inside the line. Serializing these types cannot fail
+    /// (string keys, no custom errors); should it ever, the client still gets
+    /// a well-formed `internal` error instead of a broken line.
+    pub fn to_line(&self) -> Vec<u8> {
+        match serde_json::to_vec(self) {
+            Ok(bytes) => bytes,
+            Err(e) => {
+                let fallback = Reply::error(
+                    None,
+                    ProtoError::internal(format!("cannot serialize reply: {e}")),
+                );
+                serde_json::to_vec(&fallback).unwrap_or_else(|_| {
+                    br#"{"error":{"code":"internal","message":"cannot serialize reply"}}"#.to_vec()
+                })
+            }
+        }
+    }
+}
+
+/// Writes a finite float as a number and a non-finite one as `null`,
+/// explicitly rather than relying on the JSON writer's behaviour.
+fn finite_or_null<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
+    if v.is_finite() {
+        s.serialize_f64(*v)
+    } else {
+        s.serialize_none()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse_err(line: &str) -> RequestError {
+        match Request::parse(line) {
+            Ok(r) => panic!("expected an error for {line:?}, got {r:?}"),
+            Err(e) => e,
+        }
+    }
+
+    #[test]
+    fn envelope_errors_have_the_right_codes() {
+        assert_eq!(parse_err("").error.code, ErrorCode::BadJson);
+        assert_eq!(parse_err("   ").error.code, ErrorCode::BadJson);
+        assert_eq!(parse_err("{").error.code, ErrorCode::BadJson);
+        assert_eq!(parse_err("NaN").error.code, ErrorCode::BadJson);
+        assert_eq!(parse_err("[1]").error.code, ErrorCode::BadRequest);
+        assert_eq!(
+            parse_err(r#"{"id":true,"type":"hello"}"#).error.code,
+            ErrorCode::BadRequest
+        );
+        let e = parse_err(r#"{"id":3,"type":"hello","extra":1}"#);
+        assert_eq!(e.error.code, ErrorCode::BadRequest);
+        assert_eq!(e.id, Id::new(Value::from(3)));
+        assert_eq!(parse_err(r#"{"id":3}"#).error.code, ErrorCode::BadRequest);
+        assert_eq!(parse_err(r#"{"type":7}"#).error.code, ErrorCode::BadRequest);
+        assert_eq!(
+            parse_err(r#"{"type":"jump"}"#).error.code,
+            ErrorCode::UnknownCommand
+        );
+        assert_eq!(
+            parse_err(r#"{"type":"observe","data":[]}"#).error.code,
+            ErrorCode::BadRequest
+        );
+        assert_eq!(
+            parse_err(r#"{"type":"observe","data":{"x":1}}"#).error.code,
+            ErrorCode::BadRequest
+        );
+    }
+
+    #[test]
+    fn seeds_are_checked() {
+        for bad in ["-1", "1.5", "1.0", "1e3", "18446744073709551616", "\"7\""] {
+            let e = parse_err(&format!(r#"{{"type":"reset","data":{{"seed":{bad}}}}}"#));
+            assert_eq!(e.error.code, ErrorCode::BadRequest, "{bad}");
+            assert!(
+                e.error.message.contains("seed must be an integer"),
+                "{}",
+                e.error.message
+            );
+        }
+        let ok = Request::parse(r#"{"type":"reset","data":{"seed":18446744073709551615}}"#);
+        assert!(ok.is_ok());
+        // null is the same as omitted.
+        match Request::parse(r#"{"type":"reset","data":{"seed":null}}"#) {
+            Ok(Request {
+                command: Command::Reset(r),
+                ..
+            }) => assert!(r.seed.is_none()),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn non_finite_floats_are_written_as_null() {
+        let line = Reply::ok(
+            None,
+            ReplyBody::Observe(ObserveReply {
+                observation: vec![1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY],
+            }),
+        )
+        .to_line();
+        assert_eq!(
+            String::from_utf8_lossy(&line),
+            r#"{"type":"observe","data":{"observation":[1.0,null,null,null]}}"#
+        );
+    }
+
+    #[test]
+    fn error_reply_shape() {
+        let line = Reply::error(
+            Id::new(Value::from("a")),
+            ProtoError::new(ErrorCode::NoEnv, "m"),
+        )
+        .to_line();
+        assert_eq!(
+            String::from_utf8_lossy(&line),
+            r#"{"id":"a","error":{"code":"no_env","message":"m"}}"#
+        );
+    }
+}
