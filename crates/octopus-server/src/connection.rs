@@ -44,6 +44,11 @@ pub struct Connection {
 impl Connection {
     /// Wraps a socket; lines longer than `max_line` bytes are refused.
     pub fn new(socket: TcpStream, max_line: usize) -> Connection {
+        // Replies are complete lines flushed at once; never hold them back to
+        // coalesce (request/reply traffic is what Nagle's algorithm hurts).
+        if let Err(e) = socket.set_nodelay(true) {
+            tracing::debug!(cause = %e, "cannot set TCP_NODELAY");
+        }
         Connection {
             stream: BufWriter::new(socket),
             // 8 KiB covers a typical step request; big inline scenes grow it.
@@ -100,9 +105,13 @@ impl Connection {
     }
 
     /// Writes one line (a `\n` is appended) and flushes it.
-    pub async fn write_line(&mut self, line: &[u8]) -> io::Result<()> {
-        self.stream.write_all(line).await?;
-        self.stream.write_all(b"\n").await?;
+    ///
+    /// NOTE: the line and its `\n` go out in one write. Written separately, a
+    /// line longer than the write buffer left the lone `\n` waiting on Nagle's
+    /// algorithm for the peer's delayed ACK (about 40 ms per large reply).
+    pub async fn write_line(&mut self, mut line: Vec<u8>) -> io::Result<()> {
+        line.push(b'\n');
+        self.stream.write_all(&line).await?;
         self.stream.flush().await
     }
 

@@ -163,7 +163,7 @@ async fn reject_busy(socket: TcpStream, max: usize) {
 /// [`UNSOLICITED_WRITE_TIMEOUT`] on a peer that does not read.
 async fn send_unsolicited(conn: &mut Connection, error: ProtoError) {
     let line = Reply::error(None, error).to_line();
-    let written = time::timeout(UNSOLICITED_WRITE_TIMEOUT, conn.write_line(&line)).await;
+    let written = time::timeout(UNSOLICITED_WRITE_TIMEOUT, conn.write_line(line)).await;
     if matches!(written, Ok(Ok(()))) {
         conn.linger(UNSOLICITED_WRITE_TIMEOUT).await;
     }
@@ -296,7 +296,7 @@ impl Handler {
     async fn write_reply(&mut self, reply: &Reply) -> Result<(), Error> {
         let line = reply.to_line();
         match self.config.idle_timeout {
-            Some(limit) => match time::timeout(limit, self.connection.write_line(&line)).await {
+            Some(limit) => match time::timeout(limit, self.connection.write_line(line)).await {
                 Ok(res) => Ok(res?),
                 Err(_) => Err(std::io::Error::new(
                     std::io::ErrorKind::TimedOut,
@@ -304,7 +304,7 @@ impl Handler {
                 )
                 .into()),
             },
-            None => Ok(self.connection.write_line(&line).await?),
+            None => Ok(self.connection.write_line(line).await?),
         }
     }
 }

@@ -95,7 +95,7 @@ fn every_request_type_matches_the_schema() {
         json!({"type": "fly"}),
         json!({"type": "hello"}),
         json!({"type": "hello", "data": {"protocol": 1}, "extra": 1}),
-        json!({"type": "step", "data": {"action": [2.0]}}),
+        json!({"type": "step", "data": {"action": ["half"]}}),
         json!({"type": "reset", "data": {"seed": -1}}),
         json!({"type": "observe", "data": {"x": 1}}),
         json!({"id": [1], "type": "close"}),

@@ -6,8 +6,9 @@ use crate::bodies::Layout;
 use crate::laws::Variant;
 use crate::scene::{Scene, TaskSpec};
 
-/// A box space: per-component bounds and names. Unbounded components have infinite bounds
-/// (written as JSON `null` by serde_json).
+/// A box space: per-component bounds and names. An unbounded component would have infinite
+/// bounds (written as JSON `null` by serde_json); the spaces of an [`Env`](crate::Env) are all
+/// finite.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BoxSpace {
     /// Shape (one dimension).
@@ -92,7 +93,10 @@ impl EnvSpec {
         EnvSpec {
             scene: scene.name.clone(),
             variant: scene.variant,
-            observation_space: BoxSpace::new(obs, f64::NEG_INFINITY, f64::INFINITY),
+            // NOTE: every observation component stays within the divergence bound: a state
+            // beyond it ends the episode and is never observed. So the bound is a true limit,
+            // and clients (Gymnasium's checker among them) get a finite box.
+            observation_space: BoxSpace::new(obs, -scene.divergence_bound, scene.divergence_bound),
             action_space: BoxSpace::new(act, 0.0, 1.0),
             reward_range: reward_range(&scene.task),
             time_limit: scene.task.time_limit(),

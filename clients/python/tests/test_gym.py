@@ -1,0 +1,147 @@
+"""Unit tests of the Gymnasium wrapper against the fake server."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+
+np = pytest.importorskip("numpy")
+gymnasium = pytest.importorskip("gymnasium")
+
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+from octopus_arm import Client, OctopusError  # noqa: E402
+from octopus_arm.gym import ENV_IDS, OctopusArmEnv, box_from_spec  # noqa: E402
+
+from fake_server import ACT_DIM, OBS_DIM, FakeServer, fake_env_handler, fake_spec  # noqa: E402
+
+
+@pytest.fixture
+def server():
+    with FakeServer(fake_env_handler(finite_space=True)) as srv:
+        yield srv
+
+
+def test_box_from_spec_maps_null_to_infinity_and_uses_float64():
+    box = box_from_spec(fake_spec()["observation_space"])
+    assert box.shape == (OBS_DIM,)
+    assert box.dtype == np.float64
+    assert box.low[0] == -10.0 and box.high[0] == 10.0
+    assert box.low[-1] == -np.inf and box.high[-1] == np.inf
+
+
+def test_box_from_spec_refuses_other_dtypes():
+    space = dict(fake_spec()["action_space"], dtype="float32")
+    with pytest.raises(ValueError):
+        box_from_spec(space)
+
+
+def test_env_spaces_observations_and_step(server):
+    env = OctopusArmEnv("fake", server.host, server.port, timeout=5)
+    assert env.action_space.shape == (ACT_DIM,)
+    assert env.observation_names == [f"o{i}" for i in range(OBS_DIM)]
+    obs, info = env.reset(seed=3)
+    assert obs.dtype == np.float64 and obs.shape == (OBS_DIM,)
+    assert info["seed"] == 3
+    obs2, reward, terminated, truncated, info = env.step(np.full(ACT_DIM, 0.5))
+    assert type(reward) is float and reward == -1.5
+    assert terminated is False and truncated is False
+    assert not np.array_equal(obs, obs2)
+    env.close()
+    env.close()
+    assert not env.client.connected
+
+
+def test_reset_without_seed_draws_the_server_seed_from_np_random(server):
+    env = OctopusArmEnv("fake", server.host, server.port, timeout=5)
+    env.reset(seed=11)
+    _, info_a = env.reset()
+    env.reset(seed=11)
+    _, info_b = env.reset()
+    _, info_c = env.reset()
+    assert info_a["seed"] == info_b["seed"]
+    assert info_c["seed"] != info_a["seed"]
+    assert 0 <= info_a["seed"] < 2**53
+    env.close()
+
+
+def test_reset_options_are_merged(server):
+    env = OctopusArmEnv("fake", server.host, server.port, timeout=5, reset_options={"base_angle": 0.5})
+    env.reset(seed=1, options={"food_positions": [[0.0, 0.0]]})
+    env.reset(seed=1)
+    env.close()
+    import json
+
+    resets = [json.loads(x) for x in server.received if b'"reset"' in x]
+    assert resets[0]["data"]["options"] == {"base_angle": 0.5, "food_positions": [[0.0, 0.0]]}
+    assert resets[1]["data"]["options"] == {"base_angle": 0.5}
+
+
+def test_given_client_is_not_closed_unless_asked(server):
+    c = Client(server.host, server.port, timeout=5)
+    env = OctopusArmEnv("fake", client=c)
+    env.close()
+    assert c.connected
+    env2 = OctopusArmEnv("fake", client=c, close_client=True)
+    env2.close()
+    assert not c.connected
+
+
+def test_server_errors_surface_as_octopus_error(server):
+    env = OctopusArmEnv("fake", server.host, server.port, timeout=5)
+    env.reset(seed=0)
+    with pytest.raises(OctopusError) as info:
+        env.step(np.full(ACT_DIM, 2.0))
+    assert info.value.code == "bad_action"
+    env.close()
+
+
+def test_render_mode_other_than_none_is_refused(server):
+    with pytest.raises(ValueError):
+        OctopusArmEnv("fake", server.host, server.port, render_mode="human")
+
+
+def test_registered_ids():
+    for env_id in ENV_IDS:
+        assert gymnasium.spec(env_id).entry_point == "octopus_arm.gym:OctopusArmEnv"
+    assert gymnasium.spec("OctopusArmTarget-v0").kwargs == {"scene": "target"}
+
+
+def test_check_env_passes_without_warnings(server):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        env = gymnasium.make("OctopusArm-v0", scene="fake", host=server.host, port=server.port, timeout=5)
+        check_env(env.unwrapped)
+        env.close()
+
+
+INFINITY_WARNINGS = {
+    "A Box observation space minimum value is -infinity. This is probably too low.",
+    "A Box observation space maximum value is infinity. This is probably too high.",
+}
+
+
+def test_check_env_on_unbounded_space_warns_only_about_infinity():
+    with FakeServer(fake_env_handler(finite_space=False)) as srv:
+        env = gymnasium.make("OctopusArm-v0", scene="fake", host=srv.host, port=srv.port, timeout=5)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            check_env(env.unwrapped)
+        env.close()
+    messages = {str(w.message).split("\x1b[0m")[0].split("WARN: ")[-1] for w in caught}
+    assert messages == INFINITY_WARNINGS
+
+
+def test_finite_bounds_silences_check_env_and_keeps_limits():
+    with FakeServer(fake_env_handler(finite_space=False)) as srv:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            env = gymnasium.make(
+                "OctopusArm-v0", scene="fake", host=srv.host, port=srv.port, timeout=5, finite_bounds=True
+            )
+            check_env(env.unwrapped)
+        space = env.unwrapped.observation_space
+        assert space.high[-1] == np.finfo(np.float64).max and space.low[-1] == -np.finfo(np.float64).max
+        assert space.low[0] == -10.0 and space.high[0] == 10.0
+        env.close()
