@@ -18,11 +18,9 @@ fn spaces_have_the_2006_layout_and_names() {
     assert_eq!(s.observation_space.names[2], "upper[1].x");
     assert_eq!(s.observation_space.names[2 + 4 * 12], "lower[1].x");
     assert_eq!(s.observation_space.names[105], "food[1].vy");
-    assert!(s
-        .observation_space
-        .low
-        .iter()
-        .all(|l| *l == f64::NEG_INFINITY));
+    // Observations never exceed the divergence bound (1e6): the space is finite.
+    assert!(s.observation_space.low.iter().all(|l| *l == -1e6));
+    assert!(s.observation_space.high.iter().all(|h| *h == 1e6));
     assert_eq!(s.action_space.names[0], "compartment[0].dorsal");
     assert_eq!(s.action_space.names[35], "compartment[11].ventral");
     assert!(s.action_space.low.iter().all(|l| *l == 0.0));
@@ -30,12 +28,6 @@ fn spaces_have_the_2006_layout_and_names() {
     assert_eq!(s.reward_range, [-0.01, 12.0]);
     assert_eq!(s.time_limit, 1000);
     assert_eq!(s.action_duration, 0.2 * 25.0);
-    let json = serde_json::to_string(s).unwrap();
-    assert!(
-        json.contains("\"low\":[null"),
-        "unbounded limits are JSON null: {}",
-        &json[..200]
-    );
 }
 
 #[test]
