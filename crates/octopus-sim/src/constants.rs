@@ -56,45 +56,45 @@ impl Default for Constants {
     }
 }
 
-impl Constants {
-    /// Every constant as `(name, value)`, in declaration order (for validation and overrides).
-    pub fn entries(&self) -> [(&'static str, f64); 13] {
-        [
-            ("gravity", self.gravity),
-            ("surface_level", self.surface_level),
-            ("fluid_friction", self.fluid_friction),
-            ("friction_tangential", self.friction_tangential),
-            ("friction_perpendicular", self.friction_perpendicular),
-            ("pressure", self.pressure),
-            ("muscle_active", self.muscle_active),
-            ("muscle_passive", self.muscle_passive),
-            ("muscle_min_length", self.muscle_min_length),
-            ("muscle_damping", self.muscle_damping),
-            ("repulsion_constant", self.repulsion_constant),
-            ("repulsion_power", self.repulsion_power),
-            ("repulsion_threshold", self.repulsion_threshold),
-        ]
-    }
+/// Lists every constant once; `entries` and `get_mut` are generated from this list so that
+/// a new constant cannot be forgotten in one of them.
+macro_rules! constant_names {
+    ($($name:ident),* $(,)?) => {
+        /// Number of constants.
+        pub const COUNT: usize = [$(stringify!($name)),*].len();
 
-    /// A mutable reference to the constant called `name`, if there is one.
-    pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
-        Some(match name {
-            "gravity" => &mut self.gravity,
-            "surface_level" => &mut self.surface_level,
-            "fluid_friction" => &mut self.fluid_friction,
-            "friction_tangential" => &mut self.friction_tangential,
-            "friction_perpendicular" => &mut self.friction_perpendicular,
-            "pressure" => &mut self.pressure,
-            "muscle_active" => &mut self.muscle_active,
-            "muscle_passive" => &mut self.muscle_passive,
-            "muscle_min_length" => &mut self.muscle_min_length,
-            "muscle_damping" => &mut self.muscle_damping,
-            "repulsion_constant" => &mut self.repulsion_constant,
-            "repulsion_power" => &mut self.repulsion_power,
-            "repulsion_threshold" => &mut self.repulsion_threshold,
-            _ => return None,
-        })
-    }
+        /// Every constant as `(name, value)`, in declaration order (for validation and
+        /// overrides).
+        pub fn entries(&self) -> [(&'static str, f64); Self::COUNT] {
+            [$((stringify!($name), self.$name)),*]
+        }
+
+        /// A mutable reference to the constant called `name`, if there is one.
+        pub fn get_mut(&mut self, name: &str) -> Option<&mut f64> {
+            match name {
+                $(stringify!($name) => Some(&mut self.$name),)*
+                _ => None,
+            }
+        }
+    };
+}
+
+impl Constants {
+    constant_names!(
+        gravity,
+        surface_level,
+        fluid_friction,
+        friction_tangential,
+        friction_perpendicular,
+        pressure,
+        muscle_active,
+        muscle_passive,
+        muscle_min_length,
+        muscle_damping,
+        repulsion_constant,
+        repulsion_power,
+        repulsion_threshold,
+    );
 }
 
 #[cfg(test)]
@@ -108,5 +108,17 @@ mod tests {
             assert_eq!(*c.get_mut(name).unwrap(), value, "{name}");
         }
         assert!(c.get_mut("buoyancy").is_none());
+        // Every field is listed: the serialized struct has exactly these keys.
+        let json = serde_json::to_value(Constants::default()).unwrap();
+        let mut keys: Vec<&str> = json
+            .as_object()
+            .unwrap()
+            .keys()
+            .map(String::as_str)
+            .collect();
+        let mut names: Vec<&str> = c.entries().iter().map(|(n, _)| *n).collect();
+        keys.sort();
+        names.sort();
+        assert_eq!(keys, names);
     }
 }
