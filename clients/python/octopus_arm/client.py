@@ -381,18 +381,28 @@ class Client:
 
     # ------------------------------------------------------------------ commands
 
-    def hello(self, protocol: int = PROTOCOL_VERSION, client: str = CLIENT_NAME) -> Dict[str, Any]:
+    def hello(
+        self,
+        protocol: int = PROTOCOL_VERSION,
+        client: str = CLIENT_NAME,
+        token: Optional[str] = None,
+    ) -> Dict[str, Any]:
         """Introduce the client; returns the server's description.
 
-        Optional in protocol 1.  The reply holds ``server``, ``version``,
-        ``protocol``, ``session``, ``scenes``,
+        Optional in protocol 1, unless the server was started with an access
+        token: then a ``hello`` carrying ``token`` must come first.  The reply
+        holds ``server``, ``version``, ``protocol``, ``session``, ``scenes``,
         ``default_scene``, ``capabilities`` and ``limits``; it is also kept in
         :attr:`server_info`.
 
         Raises:
-            OctopusError: ``version_mismatch`` if the server does not speak ``protocol``.
+            OctopusError: ``version_mismatch`` if the server does not speak
+                ``protocol``; ``unauthorized`` for a missing or wrong token.
         """
-        info = self.request("hello", {"protocol": protocol, "client": client})
+        data: Dict[str, Any] = {"protocol": protocol, "client": client}
+        if token is not None:
+            data["token"] = token
+        info = self.request("hello", data)
         self.server_info = info
         return info
 

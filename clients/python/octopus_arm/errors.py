@@ -46,6 +46,7 @@ ERROR_CODES = frozenset(
         "timeout",
         "internal",
         "shutting_down",
+        "unauthorized",
     }
 )
 

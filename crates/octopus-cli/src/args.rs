@@ -2,10 +2,11 @@
 
 use clap::{Args, Parser, Subcommand};
 use octopus_server::limits::{
-    DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS,
-    DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS, DEFAULT_PORT,
+    AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_COMPARTMENTS,
+    DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS, DEFAULT_PORT, TOKEN_ENV,
 };
 use octopus_server::Config;
+use std::net::IpAddr;
 use std::time::Duration;
 
 /// The octopus arm: a networked 2-D arm simulation for reinforcement learning.
@@ -67,18 +68,65 @@ pub struct ServeArgs {
     /// Maximum targets per scene.
     #[arg(long, default_value_t = DEFAULT_MAX_TARGETS)]
     pub max_targets: usize,
+
+    /// Access token clients must send in `hello` before anything else.
+    /// Required to bind an address other than loopback.
+    #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
+    pub token: Option<String>,
 }
 
 impl ServeArgs {
-    /// The server configuration these flags describe.
-    pub fn config(&self) -> Config {
-        Config {
+    /// The server configuration these flags describe, or why they are not
+    /// acceptable.
+    pub fn config(&self) -> Result<Config, String> {
+        let token = self.token.clone().map(AccessToken::new).transpose()?;
+        if token.is_none() && !is_loopback(&self.bind) {
+            return Err(format!(
+                "binding {} (not loopback) requires an access token: pass --token or set {TOKEN_ENV}",
+                self.bind
+            ));
+        }
+        Ok(Config {
             default_scene: self.scene.clone(),
             max_connections: self.max_connections,
             idle_timeout: (self.idle_timeout > 0).then(|| Duration::from_secs(self.idle_timeout)),
             max_compartments: self.max_compartments,
             max_food: self.max_food,
             max_targets: self.max_targets,
+            token,
+        })
+    }
+}
+
+/// True for addresses only this machine can reach: `localhost` and loopback
+/// IPs. Any other name counts as reachable from elsewhere.
+fn is_loopback(bind: &str) -> bool {
+    bind.eq_ignore_ascii_case("localhost")
+        || bind
+            .trim_start_matches('[')
+            .trim_end_matches(']')
+            .parse::<IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn only_loopback_addresses_count_as_loopback() {
+        for ok in [
+            "127.0.0.1",
+            "127.1.2.3",
+            "::1",
+            "[::1]",
+            "localhost",
+            "LOCALHOST",
+        ] {
+            assert!(is_loopback(ok), "{ok}");
+        }
+        for not in ["0.0.0.0", "::", "192.0.2.1", "example.org", ""] {
+            assert!(!is_loopback(not), "{not}");
         }
     }
 }

@@ -3,7 +3,8 @@
 //! Parses arguments, sets up logging and hands over to
 //! [`octopus_server::server::run`] (mini-redis `src/bin/server.rs`).
 //! Exit codes: 0 success, 1 runtime failure (e.g. the port is taken),
-//! 2 bad usage (clap's own errors, or an unknown `--scene`).
+//! 2 bad usage (clap's own errors, an unknown `--scene`, or a non-loopback
+//! `--bind` without an access token).
 #![deny(missing_docs)]
 
 mod args;
@@ -37,7 +38,13 @@ fn serve(args: ServeArgs) -> ExitCode {
         eprintln!("octopus: {e:#}");
         return ExitCode::from(2);
     }
-    let config = args.config();
+    let config = match args.config() {
+        Ok(config) => config,
+        Err(e) => {
+            eprintln!("octopus: {e}");
+            return ExitCode::from(2);
+        }
+    };
     if let Err(e) = config.validate() {
         eprintln!("octopus: {e}");
         return ExitCode::from(2);

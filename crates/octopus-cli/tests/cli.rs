@@ -175,6 +175,52 @@ fn bad_flags_are_usage_errors() {
 }
 
 #[test]
+fn binding_beyond_loopback_needs_a_token() {
+    let out = octopus()
+        .args(["serve", "--port", "0", "--bind", "0.0.0.0"])
+        .env_remove("OCTOPUS_TOKEN")
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty(), "it never started listening");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("requires an access token"), "{err}");
+}
+
+#[test]
+fn the_token_can_come_from_the_environment() {
+    let mut child = octopus()
+        .args(["serve", "--port", "0", "--log-level", "warn"])
+        .env("OCTOPUS_TOKEN", "from-env")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn");
+    let mut first = String::new();
+    BufReader::new(child.stdout.take().expect("stdout"))
+        .read_line(&mut first)
+        .expect("first line");
+    let addr = first
+        .trim_end()
+        .trim_start_matches("listening on ")
+        .to_string();
+    let s = TcpStream::connect(&addr).expect("connect");
+    s.set_read_timeout(Some(Duration::from_secs(30)))
+        .expect("timeout");
+    let (mut r, mut w) = (BufReader::new(s.try_clone().expect("clone")), s);
+    let v = request(&mut r, &mut w, serde_json::json!({"type": "make"}));
+    assert_eq!(v["error"]["code"], "unauthorized");
+    let v = request(
+        &mut r,
+        &mut w,
+        serde_json::json!({"type": "hello", "data": {"protocol": 1, "token": "from-env"}}),
+    );
+    assert_eq!(v["type"], "hello");
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+#[test]
 fn port_in_use_is_a_runtime_error() {
     let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     let port = taken.local_addr().expect("addr").port().to_string();

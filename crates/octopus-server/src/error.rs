@@ -39,11 +39,13 @@ pub enum ErrorCode {
     Internal,
     /// The server is stopping; the connection closes.
     ShuttingDown,
+    /// The server requires an access token and the session has not sent the right one.
+    Unauthorized,
 }
 
 impl ErrorCode {
     /// Every code, in the order of the protocol's table.
-    pub const ALL: [ErrorCode; 16] = [
+    pub const ALL: [ErrorCode; 17] = [
         ErrorCode::BadJson,
         ErrorCode::BadFrame,
         ErrorCode::UnknownCommand,
@@ -60,6 +62,7 @@ impl ErrorCode {
         ErrorCode::Timeout,
         ErrorCode::Internal,
         ErrorCode::ShuttingDown,
+        ErrorCode::Unauthorized,
     ];
 
     /// The code as written on the wire, e.g. `"bad_json"`.
@@ -81,6 +84,7 @@ impl ErrorCode {
             ErrorCode::Timeout => "timeout",
             ErrorCode::Internal => "internal",
             ErrorCode::ShuttingDown => "shutting_down",
+            ErrorCode::Unauthorized => "unauthorized",
         }
     }
 }

@@ -3,7 +3,10 @@
 //! Every limit is a documented constant so the protocol document, `hello`'s
 //! `limits` object and the code cannot drift apart silently.
 
+use std::fmt;
 use std::time::Duration;
+
+use subtle::ConstantTimeEq;
 
 /// Longest request line in bytes, not counting the terminating `\n` (a `\r`
 /// counts). A longer line is a broken frame: `too_large`, then the connection
@@ -15,8 +18,8 @@ pub const MAX_LINE_BYTES: usize = 1024 * 1024;
 /// Default TCP port of `octopus serve`.
 pub const DEFAULT_PORT: u16 = 7350;
 
-/// Default bind address of `octopus serve`: loopback only, since the protocol
-/// has no authentication.
+/// Default bind address of `octopus serve`: loopback only. Binding any other
+/// address requires an [`AccessToken`].
 pub const DEFAULT_BIND: &str = "127.0.0.1";
 
 /// Default maximum number of concurrent sessions. Each session owns a thread,
@@ -45,6 +48,40 @@ pub const UNSOLICITED_WRITE_TIMEOUT: Duration = Duration::from_secs(1);
 /// one second, as in mini-redis); after that the listener gives up.
 pub const MAX_ACCEPT_BACKOFF: Duration = Duration::from_secs(64);
 
+/// Environment variable that `octopus serve` reads the access token from when
+/// `--token` is not given.
+pub const TOKEN_ENV: &str = "OCTOPUS_TOKEN";
+
+/// A shared secret that clients must send in `hello` before anything else.
+///
+/// Its `Debug` output hides the value, so the token never reaches a log.
+#[derive(Clone, PartialEq, Eq)]
+pub struct AccessToken(String);
+
+impl AccessToken {
+    /// Wraps a token; it must not be empty.
+    pub fn new(token: impl Into<String>) -> Result<AccessToken, String> {
+        let token = token.into();
+        if token.is_empty() {
+            return Err("the access token must not be empty".to_string());
+        }
+        Ok(AccessToken(token))
+    }
+
+    /// True when `candidate` is the token. The comparison takes the same time
+    /// wherever the first differing byte is, so timing tells an attacker
+    /// nothing about how much of a guess was right.
+    pub fn matches(&self, candidate: &str) -> bool {
+        self.0.as_bytes().ct_eq(candidate.as_bytes()).into()
+    }
+}
+
+impl fmt::Debug for AccessToken {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("AccessToken(<hidden>)")
+    }
+}
+
 /// Server configuration; [`Default`] gives the documented defaults.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Config {
@@ -60,6 +97,9 @@ pub struct Config {
     pub max_food: usize,
     /// Maximum targets per scene (default: [`DEFAULT_MAX_TARGETS`]).
     pub max_targets: usize,
+    /// Access token every session must present in `hello` before any other
+    /// request (default: none, for loopback use).
+    pub token: Option<AccessToken>,
 }
 
 impl Default for Config {
@@ -71,6 +111,7 @@ impl Default for Config {
             max_compartments: DEFAULT_MAX_COMPARTMENTS,
             max_food: DEFAULT_MAX_FOOD,
             max_targets: DEFAULT_MAX_TARGETS,
+            token: None,
         }
     }
 }

@@ -211,6 +211,9 @@ pub struct HelloRequest {
     /// Free-form client name, logged.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub client: Option<String>,
+    /// The server's access token, required when the server was started with one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub token: Option<String>,
 }
 
 /// The scene of a `make` request: a built-in name or an inline scene.

@@ -114,6 +114,7 @@ impl Listener {
                 shutdown: Shutdown::new(self.notify_shutdown.subscribe()),
                 _shutdown_complete: self.shutdown_complete_tx.clone(),
                 _permit: permit,
+                authenticated: self.config.token.is_none(),
             };
             tokio::spawn(
                 async move {
@@ -181,6 +182,9 @@ struct Handler {
     _shutdown_complete: mpsc::Sender<()>,
     /// Dropped with the handler, freeing a connection slot.
     _permit: OwnedSemaphorePermit,
+    /// Whether the session presented the access token (always true when the
+    /// server has none).
+    authenticated: bool,
 }
 
 impl Handler {
@@ -256,13 +260,49 @@ impl Handler {
                     debug!(code = %e.error.code, "refused request");
                     (Reply::error(e.id, e.error), false)
                 }
-                Ok(Request { id, command }) => self.execute(id, command, &sim).await,
+                Ok(Request { id, command }) => match self.authorize(&command) {
+                    Ok(()) => self.execute(id, command, &sim).await,
+                    Err(e) => {
+                        warn!(command = command.name(), "unauthorized request");
+                        (Reply::error(id, e), false)
+                    }
+                },
             };
             self.write_reply(&reply).await?;
             if close {
                 self.connection.linger(UNSOLICITED_WRITE_TIMEOUT).await;
                 return Ok(());
             }
+        }
+    }
+
+    /// With an access token configured, nothing but a `hello` carrying the
+    /// token is served until one has been accepted. A refusal changes
+    /// nothing, so the client may retry on the same connection.
+    fn authorize(&mut self, command: &Command) -> Result<(), ProtoError> {
+        let Some(token) = &self.config.token else {
+            return Ok(());
+        };
+        if self.authenticated {
+            return Ok(());
+        }
+        match command {
+            Command::Hello(h) if h.token.as_deref().is_some_and(|t| token.matches(t)) => {
+                self.authenticated = true;
+                Ok(())
+            }
+            Command::Hello(h) => Err(ProtoError::new(
+                ErrorCode::Unauthorized,
+                if h.token.is_some() {
+                    "wrong access token: send hello with the server's token"
+                } else {
+                    "this server requires an access token: send hello with \"token\""
+                },
+            )),
+            _ => Err(ProtoError::new(
+                ErrorCode::Unauthorized,
+                "this server requires an access token: send hello with \"token\" first",
+            )),
         }
     }
 

@@ -719,3 +719,49 @@ async fn no_non_finite_numbers_on_the_wire() {
     }
     server.shutdown().await;
 }
+
+#[tokio::test]
+async fn with_an_access_token_only_hello_with_the_token_opens_the_session() {
+    use octopus_server::limits::AccessToken;
+    let config = Config {
+        token: Some(AccessToken::new("s3cret-token").unwrap()),
+        ..Config::default()
+    };
+    let server = TestServer::start(config).await;
+    let mut c = server.connect().await;
+    let r = c.request(json!({"id": 1, "type": "make"})).await;
+    assert!(err_code(&r, "unauthorized").contains("send hello"));
+    assert_eq!(r["id"], 1);
+    let r = c
+        .request(json!({"type": "hello", "data": {"protocol": 1}}))
+        .await;
+    assert!(err_code(&r, "unauthorized").contains("requires an access token"));
+    let r = c
+        .request(json!({"type": "hello", "data": {"protocol": 1, "token": "s3cret-tokeN"}}))
+        .await;
+    assert!(err_code(&r, "unauthorized").contains("wrong access token"));
+    let r = c.request(json!({"type": "reset"})).await;
+    err_code(&r, "unauthorized");
+    // The right token opens the session; refusals before it changed nothing.
+    let r = c
+        .request(json!({"type": "hello", "data": {"protocol": 1, "token": "s3cret-token"}}))
+        .await;
+    ok_data(&r, "hello");
+    let r = c.request(json!({"type": "make"})).await;
+    ok_data(&r, "make");
+    // Each session authenticates for itself.
+    let mut other = server.connect().await;
+    let r = other.request(json!({"type": "make"})).await;
+    err_code(&r, "unauthorized");
+    server.shutdown().await;
+}
+
+#[test]
+fn the_access_token_never_shows_in_debug_output() {
+    let config = Config {
+        token: Some(octopus_server::limits::AccessToken::new("hunter2").unwrap()),
+        ..Config::default()
+    };
+    assert!(!format!("{config:?}").contains("hunter2"));
+    assert!(octopus_server::limits::AccessToken::new("").is_err());
+}

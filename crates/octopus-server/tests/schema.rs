@@ -44,10 +44,12 @@ fn every_request_type_matches_the_schema() {
         Command::Hello(HelloRequest {
             protocol: 1,
             client: Some("t".into()),
+            token: Some("s3cret".into()),
         }),
         Command::Hello(HelloRequest {
             protocol: 1,
             client: None,
+            token: None,
         }),
         Command::Make(MakeRequest::default()),
         Command::Make(MakeRequest {
