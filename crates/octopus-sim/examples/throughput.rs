@@ -1,5 +1,5 @@
 //! Rough single-thread throughput of a scene (actions per second), for a quick look; the
-//! benchmark suite proper lives elsewhere.
+//! benchmark suite proper is `octopus-bench` (`BENCHMARKS.md`).
 //!
 //! Run: `cargo run --release -p octopus-sim --example throughput -- [SCENE] [ACTIONS]`
 

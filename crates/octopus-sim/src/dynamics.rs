@@ -1,10 +1,19 @@
 //! The arm's equations of motion: a scene turned into force terms over flat particle arrays,
 //! evaluated as `dy/dt = f(y)` on the flat state vector without allocating.
+//!
+//! [`Dynamics::new`] assembles only the terms a scene needs (a term whose constant is zero is
+//! left out, gravity and buoyancy are not evaluated where they cancel, repulsion finds its
+//! pairs by a broad phase) and compiles them into kernels specialised to the arm's ladder of
+//! node pairs (four compartments at a time, SIMD, the same arithmetic in the same order, so
+//! the same results bit for bit as the terms of [`crate::forces`]).
+//! [`Dynamics::unpruned`] assembles every term, gravity and buoyancy apart, and repulsion over
+//! all pairs, evaluated one item at a time: the reference the fast path is tested against.
 
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
 use crate::integrators::OdeSystem;
-use crate::laws::{FrictionLaw, MuscleLaw};
+use crate::kernel::ArmKernel;
+use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
 use crate::scene::{Scene, TaskSpec};
 
@@ -15,18 +24,58 @@ pub struct Dynamics {
     pub layout: Layout,
     /// Particle scratch arrays.
     pub bodies: Bodies,
-    /// Force terms the scene needs, in application order.
+    /// Force terms the scene needs, in application order. They describe the assembly and are
+    /// what [`compute_forces`](Dynamics::compute_forces) evaluates; [`derivative`] uses the
+    /// kernels compiled from them when the model was built, so edit a clone's terms only to
+    /// study them one at a time.
+    ///
+    /// [`derivative`]: OdeSystem::derivative
     pub terms: Vec<ForceTerm>,
     /// The base pair.
     pub base: Base,
     /// Muscle activations, `[dorsal, transversal, ventral]` per compartment, base to tip.
     pub activation: Vec<f64>,
     slots: Vec<usize>,
+    kernel: Option<ArmKernel>,
+}
+
+/// Which terms a model is assembled with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Assembly {
+    /// Only what the scene needs, compiled into kernels.
+    Pruned,
+    /// Every term, evaluated one item at a time.
+    Full,
 }
 
 impl Dynamics {
-    /// Builds the model of a (validated) scene.
+    /// Builds the model of a (validated) scene: the terms it needs, compiled into kernels.
     pub fn new(scene: &Scene) -> Self {
+        Self::assemble(scene, Assembly::Pruned)
+    }
+
+    /// Builds the model with every force term, whatever its constants: gravity and buoyancy as
+    /// two terms everywhere, repulsion over all pairs, each term evaluated one item at a time.
+    /// The reference that [`new`](Dynamics::new) is tested against.
+    pub fn unpruned(scene: &Scene) -> Self {
+        Self::assemble(scene, Assembly::Full)
+    }
+
+    /// True when [`derivative`](OdeSystem::derivative) runs the compiled kernels.
+    pub fn is_compiled(&self) -> bool {
+        self.kernel.is_some()
+    }
+
+    /// Runs the portable kernels even where AVX2 is available (for tests).
+    #[cfg(test)]
+    pub(crate) fn set_avx2(&mut self, on: bool) {
+        if let Some(k) = &mut self.kernel {
+            k.set_avx2(on);
+        }
+    }
+
+    fn assemble(scene: &Scene, assembly: Assembly) -> Self {
+        let full = assembly == Assembly::Full;
         let c = scene.compartments();
         let food: &[crate::scene::Food] = match &scene.task {
             TaskSpec::Food(f) => &f.food,
@@ -76,7 +125,7 @@ impl Dynamics {
                 }
             })
             .collect();
-        if k.pressure != 0.0 {
+        if full || k.pressure != 0.0 {
             terms.push(ForceTerm::Pressure(Pressure {
                 law: laws.pressure,
                 k: k.pressure,
@@ -114,20 +163,25 @@ impl Dynamics {
                 });
             }
         }
-        terms.push(ForceTerm::Muscles(Muscles {
-            min_length: k.muscle_min_length,
-            muscles,
-        }));
+        let limp = muscles
+            .iter()
+            .all(|m| m.k.active == 0.0 && m.k.passive == 0.0 && m.k.damping == 0.0);
+        if full || !limp {
+            terms.push(ForceTerm::Muscles(Muscles {
+                min_length: k.muscle_min_length,
+                muscles,
+            }));
+        }
 
         match laws.friction {
-            FrictionLaw::Isotropic if k.fluid_friction != 0.0 => {
+            FrictionLaw::Isotropic if full || k.fluid_friction != 0.0 => {
                 terms.push(ForceTerm::IsotropicFriction(IsotropicFriction {
                     k: k.fluid_friction,
                     particles: (0..layout.particles()).collect(),
                 }))
             }
             FrictionLaw::Anisotropic
-                if k.friction_tangential != 0.0 || k.friction_perpendicular != 0.0 =>
+                if full || k.friction_tangential != 0.0 || k.friction_perpendicular != 0.0 =>
             {
                 let arm = (1..=c)
                     .flat_map(|j| {
@@ -146,19 +200,24 @@ impl Dynamics {
             }
             _ => {}
         }
-        if k.repulsion_constant != 0.0 {
-            terms.push(ForceTerm::Repulsion(Repulsion::new(
-                k.repulsion_constant,
-                k.repulsion_power,
-                k.repulsion_threshold,
-            )));
+        let (kr, pr, tr) = (
+            k.repulsion_constant,
+            k.repulsion_power,
+            k.repulsion_threshold,
+        );
+        if full {
+            terms.push(ForceTerm::Repulsion(Repulsion::all_pairs(kr, pr, tr)));
+        } else if kr != 0.0 {
+            terms.push(ForceTerm::Repulsion(Repulsion::new(kr, pr, tr)));
         }
-        if k.gravity != 0.0 {
-            terms.push(ForceTerm::Gravity(Gravity { g: k.gravity }));
-            terms.push(ForceTerm::Buoyancy(Buoyancy {
-                g: k.gravity,
-                surface: k.surface_level,
-            }));
+        let (g, surface) = (k.gravity, k.surface_level);
+        // NOTE: the legacy model keeps gravity and buoyancy apart so that its arithmetic, and
+        // so its pinned trajectories, stay as they were (see `forces::weight`).
+        if full || (g != 0.0 && scene.variant == Variant::Legacy) {
+            terms.push(ForceTerm::Gravity(Gravity { g }));
+            terms.push(ForceTerm::Buoyancy(Buoyancy { g, surface }));
+        } else if g != 0.0 {
+            terms.push(ForceTerm::Weight(NetWeight { g, surface }));
         }
 
         let base = Base::new(
@@ -168,6 +227,10 @@ impl Dynamics {
             layout.lower(0),
             laws.base,
         );
+        let kernel = match assembly {
+            Assembly::Pruned => ArmKernel::compile(layout, &terms, &mass),
+            Assembly::Full => None,
+        };
         Dynamics {
             layout,
             bodies: Bodies::new(mass),
@@ -175,6 +238,7 @@ impl Dynamics {
             base,
             activation: vec![0.0; 3 * c],
             slots: layout.slot_particles(),
+            kernel,
         }
     }
 
@@ -204,7 +268,21 @@ impl OdeSystem for Dynamics {
         self.layout.state_len()
     }
 
+    /// `θ`'s rate is `ω`; each slot `(x, y, vx, vy)` has `x`'s rate in `vx`, `y`'s in `vy`.
+    #[inline]
+    fn velocity_of(&self, i: usize) -> Option<usize> {
+        match i {
+            0 => Some(1),
+            1 => None,
+            i if (i - 2) % 4 < 2 => Some(i + 2),
+            _ => None,
+        }
+    }
+
     fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
+        if let Some(k) = &mut self.kernel {
+            return k.derivative(&self.base, &mut self.bodies, &self.activation, y, dy);
+        }
         self.load(y);
         self.compute_forces();
         let b = &self.bodies;
@@ -219,6 +297,55 @@ impl OdeSystem for Dynamics {
                 dy[o + 3] = b.force[i].y * b.inv_mass[i];
             } else {
                 dy[o..o + 4].fill(0.0);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::ArmGenerator;
+    use rand::{Rng, SeedableRng};
+
+    /// The AVX2 and portable kernels give the same bits on random states and activations.
+    #[test]
+    fn both_kernel_builds_agree_bit_for_bit() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for name in ["food", "legacy-food", "target", "legacy-target"] {
+            let scene = Scene::builtin(name).unwrap();
+            run(&scene, &mut rng);
+        }
+        let mut arm = ArmGenerator::with_compartments(7).scene();
+        arm.variant = Variant::Legacy;
+        run(&arm, &mut rng);
+
+        fn run(scene: &Scene, rng: &mut rand_chacha::ChaCha8Rng) {
+            let mut a = Dynamics::new(scene);
+            assert!(a.is_compiled(), "{}", scene.name);
+            let mut b = a.clone();
+            b.set_avx2(false);
+            let n = a.dim();
+            for _ in 0..200 {
+                let y: Vec<f64> = (0..n)
+                    .map(|i| {
+                        let jitter = rng.gen::<f64>() - 0.5;
+                        if i < 2 {
+                            jitter
+                        } else {
+                            (i as f64 * 0.37).sin() * 3.0 + jitter
+                        }
+                    })
+                    .collect();
+                for x in a.activation.iter_mut() {
+                    *x = rng.gen();
+                }
+                b.activation.copy_from_slice(&a.activation);
+                let (mut da, mut db) = (vec![0.0; n], vec![0.0; n]);
+                a.derivative(&y, &mut da);
+                b.derivative(&y, &mut db);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&da), bits(&db), "{}", scene.name);
             }
         }
     }

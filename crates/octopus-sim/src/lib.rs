@@ -3,7 +3,7 @@
 //! The 2-D octopus arm of the 2006 reinforcement-learning benchmark as a library with no I/O:
 //! point-mass nodes joined by muscles, compartment pressure, gravity, buoyancy, quadratic fluid
 //! friction, inter-particle repulsion, a base pair constrained to a circle, food, a mouth and
-//! targets, integrated with RK4.
+//! targets, integrated with RK4 (or another integrator the scene chooses).
 //!
 //! Two model variants are data in the [`Scene`]: `described` (the physics description, word
 //! for word; the default) and `legacy` (what the 2006 program really computes, so that published
@@ -11,8 +11,12 @@
 //!
 //! # Layout
 //! - [`scene`]: the serde scene type, validation, TOML/JSON/2006-XML I/O, built-ins, generator.
-//! - [`forces`]: one file per force term; [`dynamics`] assembles the terms a scene needs.
-//! - [`integrators`]: the integrator interface and RK4.
+//! - [`forces`]: one file per force term, item by item (the reference); [`dynamics`]
+//!   assembles the terms a scene needs and evaluates them with kernels compiled from them
+//!   (struct-of-arrays, four compartments at a time, AVX2 where the processor has it, bit for
+//!   bit the reference's results).
+//! - [`integrators`]: the integrator interface; RK4 (the default), Dormand–Prince 5(4),
+//!   symplectic Euler and the Rosenbrock method ROS2.
 //! - [`task`]: food and target task trackers.
 //! - [`env`]: the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
 //!
@@ -27,6 +31,11 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![deny(missing_docs)]
+// NOTE: `!(x > 0.0)` is written on purpose throughout: unlike `x <= 0.0` it is also true for
+// NaN, which is exactly what the validity checks must catch.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// Numeric kernels walk several flat arrays in lockstep by index; iterator zips would hide that.
+#![allow(clippy::needless_range_loop)]
 
 pub mod bodies;
 pub mod constants;
@@ -35,6 +44,7 @@ pub mod env;
 pub mod error;
 pub mod forces;
 pub mod integrators;
+mod kernel;
 pub mod laws;
 pub mod math;
 pub mod scene;

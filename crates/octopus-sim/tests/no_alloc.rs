@@ -1,20 +1,31 @@
 //! A step allocates nothing: the integrator, force terms and task checks work in buffers
-//! allocated when the env is built. Counted with a global allocator that tallies allocations.
+//! allocated when the env is built. Counted with a global allocator that tallies the
+//! allocations of each thread (the test harness's own threads allocate at any time).
 #![allow(unsafe_code)]
 
 use std::alloc::{GlobalAlloc, Layout, System};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::cell::Cell;
 
+use octopus_sim::scene::IntegratorKind;
 use octopus_sim::{Env, ResetOptions, Scene};
 
 struct Counting;
 
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
+thread_local! {
+    // Constant-initialised, so reading it never allocates.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Allocations made so far by the calling thread.
+fn allocations() -> usize {
+    ALLOCATIONS.with(Cell::get)
+}
 
 // SAFETY: forwards to the system allocator unchanged; only counts calls.
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::Relaxed);
+        // A thread being torn down has no counter any more; it is not counted.
+        let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
         System.alloc(layout)
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -27,16 +38,29 @@ static GLOBAL: Counting = Counting;
 
 #[test]
 fn stepping_allocates_nothing() {
-    for name in ["food", "legacy-food", "target", "legacy-target", "arm-50"] {
-        let mut env = Env::new(Scene::builtin(name).unwrap()).unwrap();
+    let mut scenes: Vec<(String, Scene)> =
+        ["food", "legacy-food", "target", "legacy-target", "arm-50"]
+            .iter()
+            .map(|n| (n.to_string(), Scene::builtin(n).unwrap()))
+            .collect();
+    // Every integrator, on both variants.
+    for base in ["food", "legacy-food"] {
+        for method in IntegratorKind::ALL {
+            let mut scene = Scene::builtin(base).unwrap();
+            scene.integrator.method = method;
+            scenes.push((format!("{base} with {}", method.name()), scene));
+        }
+    }
+    for (name, scene) in scenes {
+        let mut env = Env::new(scene).unwrap();
         env.reset(Some(0), &ResetOptions::default()).unwrap();
         let action = vec![0.7; env.spec().action_space.len()];
         env.step(&action).unwrap();
-        let before = ALLOCATIONS.load(Ordering::Relaxed);
+        let before = allocations();
         for _ in 0..20 {
             env.step(&action).unwrap();
         }
-        let after = ALLOCATIONS.load(Ordering::Relaxed);
+        let after = allocations();
         assert_eq!(
             after - before,
             0,

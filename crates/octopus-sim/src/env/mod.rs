@@ -133,6 +133,12 @@ impl Env {
         &self.dynamics
     }
 
+    /// Derivative evaluations the integrator has made since the env was built (for
+    /// benchmarks).
+    pub fn integrator_evaluations(&self) -> u64 {
+        self.stepper.evaluations()
+    }
+
     /// Starts an episode. With a seed, the episode generator restarts from it; without one, the
     /// next episode of the current seed is drawn. Randomisation ranges of the scene are drawn
     /// in a fixed order (base angle, each food, each target) whatever the options replace, so

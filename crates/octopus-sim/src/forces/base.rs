@@ -42,28 +42,54 @@ impl Base {
         }
     }
 
+    /// Positions and velocities of the upper and lower base particles for angle `theta` and
+    /// angular velocity `omega`: `[p_upper, p_lower, v_upper, v_lower]`.
+    #[inline]
+    pub fn placement(&self, theta: f64, omega: f64) -> [Vec2; 4] {
+        let u = Vec2::new(theta.cos(), theta.sin()) * self.radius;
+        let vu = rot_ccw(u) * omega;
+        [self.center + u, self.center - u, vu, -vu]
+    }
+
     /// Places both base particles for angle `theta` and angular velocity `omega`.
     #[inline]
     pub fn place(&self, theta: f64, omega: f64, b: &mut Bodies) {
-        let u = Vec2::new(theta.cos(), theta.sin()) * self.radius;
-        let vu = rot_ccw(u) * omega;
-        b.pos[self.upper] = self.center + u;
-        b.pos[self.lower] = self.center - u;
+        let [pu, pl, vu, vl] = self.placement(theta, omega);
+        b.pos[self.upper] = pu;
+        b.pos[self.lower] = pl;
         b.vel[self.upper] = vu;
-        b.vel[self.lower] = -vu;
+        b.vel[self.lower] = vl;
     }
 
     /// The angular acceleration from the net forces on both base particles.
     #[inline]
     pub fn angular_acceleration(&self, b: &Bodies) -> f64 {
-        let t = rot_ccw(b.pos[self.upper] - self.center);
+        self.alpha(
+            b.pos[self.upper],
+            b.force[self.upper],
+            b.force[self.lower],
+            b.inv_mass[self.upper],
+        )
+    }
+
+    /// The angular acceleration with the upper particle at `upper_pos`, net forces
+    /// `upper_force` and `lower_force`, and the upper particle's reciprocal mass.
+    #[inline]
+    pub fn alpha(
+        &self,
+        upper_pos: Vec2,
+        upper_force: Vec2,
+        lower_force: Vec2,
+        inv_mass: f64,
+    ) -> f64 {
+        let t = rot_ccw(upper_pos - self.center);
         let tn = t.norm();
         let tangent = if tn > 0.0 { t / tn } else { t };
-        let f_tan = (b.force[self.upper] - b.force[self.lower]).dot(&tangent);
+        let f_tan = (upper_force - lower_force).dot(&tangent);
         let alpha = f_tan.atan2(self.radius);
         match self.law {
             BaseLaw::Atan2 => alpha,
-            BaseLaw::Atan2PerMass => alpha * b.inv_mass[self.upper],
+            BaseLaw::Atan2PerMass => alpha * inv_mass,
         }
     }
 }

@@ -7,6 +7,7 @@ pub mod gravity;
 pub mod muscle;
 pub mod pressure;
 pub mod repulsion;
+pub mod weight;
 
 pub use base::Base;
 pub use buoyancy::Buoyancy;
@@ -15,6 +16,7 @@ pub use gravity::Gravity;
 pub use muscle::{Muscle, MuscleCoefficients, Muscles};
 pub use pressure::{Compartment, Pressure};
 pub use repulsion::Repulsion;
+pub use weight::NetWeight;
 
 use crate::bodies::Bodies;
 
@@ -36,6 +38,8 @@ pub enum ForceTerm {
     Gravity(Gravity),
     /// Buoyancy.
     Buoyancy(Buoyancy),
+    /// Gravity and buoyancy together, only where they do not cancel.
+    Weight(NetWeight),
 }
 
 impl ForceTerm {
@@ -50,6 +54,7 @@ impl ForceTerm {
             ForceTerm::Repulsion(t) => t.apply(b),
             ForceTerm::Gravity(t) => t.apply(b),
             ForceTerm::Buoyancy(t) => t.apply(b),
+            ForceTerm::Weight(t) => t.apply(b),
         }
     }
 
@@ -63,6 +68,7 @@ impl ForceTerm {
             ForceTerm::Repulsion(_) => "repulsion",
             ForceTerm::Gravity(_) => "gravity",
             ForceTerm::Buoyancy(_) => "buoyancy",
+            ForceTerm::Weight(_) => "weight",
         }
     }
 }

@@ -18,6 +18,7 @@ pub struct Repulsion {
     /// `T_r`; strictly closer pairs repel.
     pub threshold: f64,
     order: Vec<usize>,
+    broad_phase: bool,
 }
 
 impl Repulsion {
@@ -28,7 +29,22 @@ impl Repulsion {
             power,
             threshold,
             order: Vec::new(),
+            broad_phase: true,
         }
+    }
+
+    /// The same repulsion examining every pair on each evaluation (the reference the broad
+    /// phase is tested against).
+    pub fn all_pairs(k: f64, power: f64, threshold: f64) -> Self {
+        Repulsion {
+            broad_phase: false,
+            ..Repulsion::new(k, power, threshold)
+        }
+    }
+
+    /// True when pairs are found by the sort-and-sweep broad phase.
+    pub fn broad_phase(&self) -> bool {
+        self.broad_phase
     }
 
     /// The force magnitude at distance `r` (zero at and beyond the threshold, and at `r = 0`
@@ -62,6 +78,9 @@ impl Repulsion {
     /// Adds the repulsion of every pair closer than the threshold; each pair's two forces are
     /// equal and opposite.
     pub fn apply(&mut self, b: &mut Bodies) {
+        if !self.broad_phase {
+            return self.apply_all_pairs(b);
+        }
         let n = b.len();
         if self.order.len() != n {
             self.order = (0..n).collect();

@@ -4,6 +4,7 @@
 //! `y + (h/6)(((k1 + 2 k2) + 2 k3) + k4)`), so that the legacy variant rounds the same way.
 
 use super::{Integrator, OdeSystem};
+use crate::kernel::vector::{add_scaled, rk4_update};
 
 /// RK4 with preallocated stage buffers.
 #[derive(Debug, Clone)]
@@ -13,6 +14,8 @@ pub struct Rk4 {
     k3: Vec<f64>,
     k4: Vec<f64>,
     tmp: Vec<f64>,
+    /// Derivative evaluations made so far.
+    pub evaluations: u64,
 }
 
 impl Rk4 {
@@ -25,6 +28,7 @@ impl Rk4 {
             k3: z.clone(),
             k4: z.clone(),
             tmp: z,
+            evaluations: 0,
         }
     }
 
@@ -33,22 +37,14 @@ impl Rk4 {
         let half = h / 2.0;
         let sixth = h / 6.0;
         sys.derivative(y, &mut self.k1);
-        for ((t, y), k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k1) {
-            *t = y + half * k;
-        }
+        add_scaled(&mut self.tmp, y, half, &self.k1);
         sys.derivative(&self.tmp, &mut self.k2);
-        for ((t, y), k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k2) {
-            *t = y + half * k;
-        }
+        add_scaled(&mut self.tmp, y, half, &self.k2);
         sys.derivative(&self.tmp, &mut self.k3);
-        for ((t, y), k) in self.tmp.iter_mut().zip(y.iter()).zip(&self.k3) {
-            *t = y + h * k;
-        }
+        add_scaled(&mut self.tmp, y, h, &self.k3);
         sys.derivative(&self.tmp, &mut self.k4);
-        for (i, y) in y.iter_mut().enumerate() {
-            let sum = ((self.k1[i] + 2.0 * self.k2[i]) + 2.0 * self.k3[i]) + self.k4[i];
-            *y += sixth * sum;
-        }
+        rk4_update(y, sixth, [&self.k1, &self.k2, &self.k3, &self.k4]);
+        self.evaluations += 4;
     }
 }
 
@@ -63,17 +59,7 @@ impl Integrator for Rk4 {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// y' = -y, whose exact solution is e^{-t}.
-    struct Decay;
-    impl OdeSystem for Decay {
-        fn dim(&self) -> usize {
-            1
-        }
-        fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
-            dy[0] = -y[0];
-        }
-    }
+    use crate::integrators::test_systems::Decay;
 
     #[test]
     fn one_step_matches_the_fourth_order_taylor_polynomial() {

@@ -102,12 +102,46 @@ pub struct Node {
 }
 
 /// Integration method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum IntegratorKind {
     /// Classic fourth-order Runge–Kutta with a fixed step.
     #[default]
     Rk4,
+    /// Dormand–Prince 5(4) with error control (`rtol`, `atol`) and a PI step-size
+    /// controller, landing exactly on action boundaries; `step` is the first trial step.
+    Dopri5,
+    /// Semi-implicit (symplectic) Euler with a fixed step: velocities first, then positions
+    /// with the new velocities.
+    SymplecticEuler,
+    /// ROS2, a two-stage L-stable Rosenbrock-W method of order 2 with a fixed step, for the
+    /// stiff muscle and pressure springs (Jacobian by finite differences at every step).
+    Ros2,
+}
+
+impl IntegratorKind {
+    /// Every method, in declaration order.
+    pub const ALL: [IntegratorKind; 4] = [
+        IntegratorKind::Rk4,
+        IntegratorKind::Dopri5,
+        IntegratorKind::SymplecticEuler,
+        IntegratorKind::Ros2,
+    ];
+
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            IntegratorKind::Rk4 => "rk4",
+            IntegratorKind::Dopri5 => "dopri5",
+            IntegratorKind::SymplecticEuler => "symplectic_euler",
+            IntegratorKind::Ros2 => "ros2",
+        }
+    }
+
+    /// True for a method with error control (its `step` is only the first trial step).
+    pub fn is_adaptive(self) -> bool {
+        self == IntegratorKind::Dopri5
+    }
 }
 
 /// Integration method and its schedule.
@@ -116,10 +150,37 @@ pub enum IntegratorKind {
 pub struct IntegratorSpec {
     /// Method (default: `rk4`).
     pub method: IntegratorKind,
-    /// Step length in time units (default: `0.2`).
+    /// Step length in time units (default: `0.2`); for `dopri5`, the first trial step.
     pub step: f64,
-    /// Steps per action (default: `25`, so one action lasts 5 time units).
+    /// Steps per action (default: `25`, so one action lasts 5 time units). An action always
+    /// lasts `step × steps_per_action`, whatever the method.
     pub steps_per_action: u32,
+    /// Relative tolerance of `dopri5` (default: `1e-6`); other methods ignore it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rtol: Option<f64>,
+    /// Absolute tolerance of `dopri5` (default: `1e-9`); other methods ignore it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
+}
+
+impl IntegratorSpec {
+    /// Default relative tolerance of `dopri5`.
+    pub const DEFAULT_RTOL: f64 = 1e-6;
+    /// Default absolute tolerance of `dopri5`.
+    pub const DEFAULT_ATOL: f64 = 1e-9;
+
+    /// Simulated time per action.
+    pub fn action_duration(&self) -> f64 {
+        self.step * self.steps_per_action as f64
+    }
+
+    /// `(rtol, atol)` with their defaults.
+    pub fn tolerances(&self) -> (f64, f64) {
+        (
+            self.rtol.unwrap_or(Self::DEFAULT_RTOL),
+            self.atol.unwrap_or(Self::DEFAULT_ATOL),
+        )
+    }
 }
 
 impl Default for IntegratorSpec {
@@ -128,6 +189,8 @@ impl Default for IntegratorSpec {
             method: IntegratorKind::Rk4,
             step: 0.2,
             steps_per_action: 25,
+            rtol: None,
+            atol: None,
         }
     }
 }

@@ -57,6 +57,12 @@ impl Scene {
                 "must be at least 1",
             ));
         }
+        for (name, tol) in [("integrator.rtol", i.rtol), ("integrator.atol", i.atol)] {
+            if let Some(t) = tol {
+                finite(name, t)?;
+                positive(name, t)?;
+            }
+        }
         Ok(())
     }
 

@@ -1,0 +1,498 @@
+//! Four `f64` lanes side by side, portable or as AVX registers.
+//!
+//! The kernels work four compartments (or nodes) at a time on contiguous, padded arrays and
+//! are written once, generic over [`Lane`]: [`V4`] is a plain `[f64; 4]` (the compiler packs
+//! what its cost model allows), [`Avx`] is one AVX register per value. Every operation is the
+//! IEEE operation of each lane (no fused multiply-add, no reassociation), so both give exactly
+//! the item-at-a-time results.
+
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Four lanes of `f64` and the operations the kernels use.
+pub(crate) trait Lane:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// Four flags.
+    type Mask: Copy;
+    /// Every lane `x`.
+    fn splat(x: f64) -> Self;
+    /// `s[i..i + 4]`.
+    fn load(s: &[f64], i: usize) -> Self;
+    /// Writes the lanes to `s[i..i + 4]`.
+    fn store(self, s: &mut [f64], i: usize);
+    /// The four values of `a`.
+    fn get(a: &[f64; 4]) -> Self;
+    /// Writes the lanes to `a`.
+    fn put(self, a: &mut [f64; 4]);
+    /// Square roots.
+    fn sqrt(self) -> Self;
+    /// Absolute values.
+    fn abs(self) -> Self;
+    /// `Math.signum` of each lane, `0` for zero and NaN ([`crate::math::sgn`]).
+    fn sgn(self) -> Self;
+    /// `self > o`.
+    fn gt(self, o: Self) -> Self::Mask;
+    /// `self != 0`.
+    fn nonzero(self) -> Self::Mask;
+    /// Lanes `i..i + 4` that are below `n`.
+    fn below(i: usize, n: usize) -> Self::Mask;
+    /// `a && b`.
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// `a && !b`.
+    fn and_not(a: Self::Mask, b: Self::Mask) -> Self::Mask;
+    /// True when some flag is set.
+    fn any(m: Self::Mask) -> bool;
+    /// `self` where `m`, else `o`.
+    fn select(self, m: Self::Mask, o: Self) -> Self;
+    /// `[prev₃, cur₀, cur₁, cur₂]`: the lanes moved up by one, the last lane of `prev` in
+    /// front.
+    fn shift_in(prev: Self, cur: Self) -> Self;
+    /// `([a₀, b₀, a₁, b₁], [a₂, b₂, a₃, b₃])`: two arrays interleaved.
+    fn interleave(a: Self, b: Self) -> [Self; 2];
+    /// The 4 × 4 transpose: lane `k` of output `i` is lane `i` of input `k` (four state slots
+    /// `(x, y, vx, vy)` to four lanes of each component, and back).
+    fn transpose(a: [Self; 4]) -> [Self; 4];
+    /// Lane-wise minimum that ignores a NaN in `self` (`f64::min(acc, self)` for an `acc`
+    /// that is not NaN).
+    fn min_into(self, acc: Self) -> Self;
+    /// Lane-wise maximum that ignores a NaN in `self`.
+    fn max_into(self, acc: Self) -> Self;
+    /// The smallest lane.
+    fn min_lane(self) -> f64;
+    /// The largest lane.
+    fn max_lane(self) -> f64;
+    /// `self` where `m`, else a positive zero.
+    #[inline(always)]
+    fn or_zero(self, m: Self::Mask) -> Self {
+        self.select(m, Self::splat(0.0))
+    }
+    /// Each lane times `k`.
+    #[inline(always)]
+    fn scale(self, k: f64) -> Self {
+        self * Self::splat(k)
+    }
+}
+
+/// Four values in an array.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct V4(pub [f64; 4]);
+
+impl V4 {
+    #[inline(always)]
+    fn map(self, f: impl Fn(f64) -> f64) -> Self {
+        V4(self.0.map(f))
+    }
+
+    #[inline(always)]
+    fn zip(self, o: V4, f: impl Fn(f64, f64) -> f64) -> Self {
+        V4(std::array::from_fn(|k| f(self.0[k], o.0[k])))
+    }
+}
+
+impl Lane for V4 {
+    type Mask = [bool; 4];
+
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        V4([x; 4])
+    }
+
+    #[inline(always)]
+    fn load(s: &[f64], i: usize) -> Self {
+        let a: &[f64; 4] = s[i..i + 4].try_into().expect("four lanes");
+        V4(*a)
+    }
+
+    #[inline(always)]
+    fn store(self, s: &mut [f64], i: usize) {
+        s[i..i + 4].copy_from_slice(&self.0);
+    }
+
+    #[inline(always)]
+    fn get(a: &[f64; 4]) -> Self {
+        V4(*a)
+    }
+
+    #[inline(always)]
+    fn put(self, a: &mut [f64; 4]) {
+        *a = self.0;
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        self.map(f64::sqrt)
+    }
+
+    #[inline(always)]
+    fn abs(self) -> Self {
+        self.map(f64::abs)
+    }
+
+    #[inline(always)]
+    fn sgn(self) -> Self {
+        self.map(crate::math::sgn)
+    }
+
+    #[inline(always)]
+    fn gt(self, o: Self) -> Self::Mask {
+        std::array::from_fn(|k| self.0[k] > o.0[k])
+    }
+
+    #[inline(always)]
+    fn nonzero(self) -> Self::Mask {
+        self.0.map(|x| x != 0.0)
+    }
+
+    #[inline(always)]
+    fn below(i: usize, n: usize) -> Self::Mask {
+        std::array::from_fn(|k| i + k < n)
+    }
+
+    #[inline(always)]
+    fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        std::array::from_fn(|k| a[k] && b[k])
+    }
+
+    #[inline(always)]
+    fn and_not(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+        std::array::from_fn(|k| a[k] && !b[k])
+    }
+
+    #[inline(always)]
+    fn any(m: Self::Mask) -> bool {
+        m.contains(&true)
+    }
+
+    #[inline(always)]
+    fn select(self, m: Self::Mask, o: Self) -> Self {
+        V4(std::array::from_fn(
+            |k| if m[k] { self.0[k] } else { o.0[k] },
+        ))
+    }
+
+    #[inline(always)]
+    fn shift_in(prev: Self, cur: Self) -> Self {
+        V4([prev.0[3], cur.0[0], cur.0[1], cur.0[2]])
+    }
+
+    #[inline(always)]
+    fn interleave(a: Self, b: Self) -> [Self; 2] {
+        let (a, b) = (a.0, b.0);
+        [V4([a[0], b[0], a[1], b[1]]), V4([a[2], b[2], a[3], b[3]])]
+    }
+
+    #[inline(always)]
+    fn transpose(a: [Self; 4]) -> [Self; 4] {
+        std::array::from_fn(|i| V4(std::array::from_fn(|k| a[k].0[i])))
+    }
+
+    #[inline(always)]
+    fn min_into(self, acc: Self) -> Self {
+        acc.zip(self, f64::min)
+    }
+
+    #[inline(always)]
+    fn max_into(self, acc: Self) -> Self {
+        acc.zip(self, f64::max)
+    }
+
+    #[inline(always)]
+    fn min_lane(self) -> f64 {
+        self.0.into_iter().fold(f64::INFINITY, f64::min)
+    }
+
+    #[inline(always)]
+    fn max_lane(self) -> f64 {
+        self.0.into_iter().fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+macro_rules! binary {
+    ($ty:ty, $trait:ident, $method:ident, $op:tt, $f:expr) => {
+        impl $trait for $ty {
+            type Output = $ty;
+            #[inline(always)]
+            fn $method(self, o: $ty) -> $ty {
+                $f(self, o)
+            }
+        }
+    };
+}
+
+binary!(V4, Add, add, +, |a: V4, b| a.zip(b, |x, y| x + y));
+binary!(V4, Sub, sub, -, |a: V4, b| a.zip(b, |x, y| x - y));
+binary!(V4, Mul, mul, *, |a: V4, b| a.zip(b, |x, y| x * y));
+binary!(V4, Div, div, /, |a: V4, b| a.zip(b, |x, y| x / y));
+
+impl Neg for V4 {
+    type Output = V4;
+    #[inline(always)]
+    fn neg(self) -> V4 {
+        self.map(|a| -a)
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+pub(crate) use avx::Avx;
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx {
+    //! SAFETY (for every `unsafe` block below): these are AVX instructions, which are sound to
+    //! execute on a processor that has AVX. `Avx` values are only created by kernels
+    //! instantiated for `Avx`, and those run only inside `ArmKernel::derivative_avx2`, which is
+    //! only called after `is_x86_feature_detected!("avx2")` returned true. Loads and stores go
+    //! through arrays, or slices checked to hold four elements.
+
+    use super::Lane;
+    use std::arch::x86_64::*;
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// Four values in an AVX register.
+    #[derive(Debug, Clone, Copy)]
+    pub(crate) struct Avx(__m256d);
+
+    impl Lane for Avx {
+        type Mask = __m256d;
+
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            Avx(unsafe { _mm256_set1_pd(x) })
+        }
+
+        #[inline(always)]
+        fn load(s: &[f64], i: usize) -> Self {
+            let s = &s[i..i + 4];
+            Avx(unsafe { _mm256_loadu_pd(s.as_ptr()) })
+        }
+
+        #[inline(always)]
+        fn store(self, s: &mut [f64], i: usize) {
+            let s = &mut s[i..i + 4];
+            unsafe { _mm256_storeu_pd(s.as_mut_ptr(), self.0) }
+        }
+
+        #[inline(always)]
+        fn get(a: &[f64; 4]) -> Self {
+            Avx(unsafe { _mm256_loadu_pd(a.as_ptr()) })
+        }
+
+        #[inline(always)]
+        fn put(self, a: &mut [f64; 4]) {
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), self.0) }
+        }
+
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            Avx(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+
+        #[inline(always)]
+        fn abs(self) -> Self {
+            // Clears the sign bit, as `f64::abs` does.
+            Avx(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+
+        #[inline(always)]
+        fn sgn(self) -> Self {
+            let z = Self::splat(0.0);
+            let pos = Self::splat(1.0).select(self.gt(z), z);
+            Self::splat(-1.0).select(z.gt(self), pos)
+        }
+
+        #[inline(always)]
+        fn gt(self, o: Self) -> Self::Mask {
+            unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) }
+        }
+
+        #[inline(always)]
+        fn nonzero(self) -> Self::Mask {
+            unsafe { _mm256_cmp_pd::<_CMP_NEQ_UQ>(self.0, _mm256_setzero_pd()) }
+        }
+
+        #[inline(always)]
+        fn below(i: usize, n: usize) -> Self::Mask {
+            // Lane k: n − i > k, as 64-bit integers (all ones where true).
+            let left = n.saturating_sub(i).min(4) as i64;
+            unsafe {
+                let k = _mm256_setr_epi64x(0, 1, 2, 3);
+                _mm256_castsi256_pd(_mm256_cmpgt_epi64(_mm256_set1_epi64x(left), k))
+            }
+        }
+
+        #[inline(always)]
+        fn and(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+            unsafe { _mm256_and_pd(a, b) }
+        }
+
+        #[inline(always)]
+        fn and_not(a: Self::Mask, b: Self::Mask) -> Self::Mask {
+            unsafe { _mm256_andnot_pd(b, a) }
+        }
+
+        #[inline(always)]
+        fn any(m: Self::Mask) -> bool {
+            unsafe { _mm256_movemask_pd(m) != 0 }
+        }
+
+        #[inline(always)]
+        fn select(self, m: Self::Mask, o: Self) -> Self {
+            Avx(unsafe { _mm256_blendv_pd(o.0, self.0, m) })
+        }
+
+        #[inline(always)]
+        fn interleave(a: Self, b: Self) -> [Self; 2] {
+            unsafe {
+                let (lo, hi) = (_mm256_unpacklo_pd(a.0, b.0), _mm256_unpackhi_pd(a.0, b.0));
+                [
+                    Avx(_mm256_permute2f128_pd::<0x20>(lo, hi)),
+                    Avx(_mm256_permute2f128_pd::<0x31>(lo, hi)),
+                ]
+            }
+        }
+
+        #[inline(always)]
+        fn transpose(a: [Self; 4]) -> [Self; 4] {
+            unsafe {
+                let [r0, r1, r2, r3] = a.map(|v| v.0);
+                // [a0 b0 a2 b2], [a1 b1 a3 b3] per pair of rows, then the 128-bit halves.
+                let (t0, t1) = (_mm256_unpacklo_pd(r0, r1), _mm256_unpackhi_pd(r0, r1));
+                let (t2, t3) = (_mm256_unpacklo_pd(r2, r3), _mm256_unpackhi_pd(r2, r3));
+                [
+                    Avx(_mm256_permute2f128_pd::<0x20>(t0, t2)),
+                    Avx(_mm256_permute2f128_pd::<0x20>(t1, t3)),
+                    Avx(_mm256_permute2f128_pd::<0x31>(t0, t2)),
+                    Avx(_mm256_permute2f128_pd::<0x31>(t1, t3)),
+                ]
+            }
+        }
+
+        #[inline(always)]
+        fn min_into(self, acc: Self) -> Self {
+            // `vminpd` returns its second operand when either is NaN.
+            Avx(unsafe { _mm256_min_pd(self.0, acc.0) })
+        }
+
+        #[inline(always)]
+        fn max_into(self, acc: Self) -> Self {
+            Avx(unsafe { _mm256_max_pd(self.0, acc.0) })
+        }
+
+        #[inline(always)]
+        fn min_lane(self) -> f64 {
+            let mut a = [0.0; 4];
+            self.put(&mut a);
+            a.into_iter().fold(f64::INFINITY, f64::min)
+        }
+
+        #[inline(always)]
+        fn max_lane(self) -> f64 {
+            let mut a = [0.0; 4];
+            self.put(&mut a);
+            a.into_iter().fold(f64::NEG_INFINITY, f64::max)
+        }
+
+        #[inline(always)]
+        fn shift_in(prev: Self, cur: Self) -> Self {
+            unsafe {
+                // Lane k of the permutation takes lane (imm >> 2k) & 3: [cur3, cur0, cur1, cur2]
+                // and [prev3; 4]; then lane 0 comes from the second.
+                let c = _mm256_permute4x64_pd::<0b10_01_00_11>(cur.0);
+                let p = _mm256_permute4x64_pd::<0b11_11_11_11>(prev.0);
+                Avx(_mm256_blend_pd::<0b0001>(c, p))
+            }
+        }
+    }
+
+    macro_rules! binary {
+        ($trait:ident, $method:ident, $intrinsic:ident) => {
+            impl $trait for Avx {
+                type Output = Avx;
+                #[inline(always)]
+                fn $method(self, o: Avx) -> Avx {
+                    Avx(unsafe { $intrinsic(self.0, o.0) })
+                }
+            }
+        };
+    }
+
+    binary!(Add, add, _mm256_add_pd);
+    binary!(Sub, sub, _mm256_sub_pd);
+    binary!(Mul, mul, _mm256_mul_pd);
+    binary!(Div, div, _mm256_div_pd);
+
+    impl Neg for Avx {
+        type Output = Avx;
+        #[inline(always)]
+        fn neg(self) -> Avx {
+            // Flips the sign bit, as `-x` does.
+            Avx(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lanes<L: Lane>(x: [f64; 4]) -> [f64; 4] {
+        let mut out = [0.0; 4];
+        let a = L::load(&x, 0);
+        let b = L::splat(3.0);
+        let r = ((a * a + b) / b).sqrt() - a.abs() + (-a).sgn();
+        let m = L::and(a.gt(L::splat(1.0)), a.nonzero());
+        r.select(m, a).or_zero(L::below(0, 3)).store(&mut out, 0);
+        let mut shifted = [0.0; 4];
+        L::shift_in(L::splat(9.0), a).put(&mut shifted);
+        assert_eq!(shifted, [9.0, x[0], x[1], x[2]]);
+        let rows: [L; 4] =
+            std::array::from_fn(|i| L::get(&std::array::from_fn(|k| (4 * i + k) as f64)));
+        let cols = L::transpose(rows);
+        let mut c1 = [0.0; 4];
+        cols[1].put(&mut c1);
+        assert_eq!(c1, [1.0, 5.0, 9.0, 13.0]);
+        let mut back = [0.0; 4];
+        L::transpose(cols)[2].put(&mut back);
+        assert_eq!(back, [8.0, 9.0, 10.0, 11.0]);
+        let mut pair = [0.0; 8];
+        let [p0, p1] = L::interleave(a, L::splat(7.0));
+        p0.put((&mut pair[..4]).try_into().unwrap());
+        p1.put((&mut pair[4..]).try_into().unwrap());
+        assert_eq!(pair, [x[0], 7.0, x[1], 7.0, x[2], 7.0, x[3], 7.0]);
+        let mut mask = [0.0; 4];
+        a.or_zero(L::below(5, 7)).put(&mut mask);
+        assert_eq!(mask, [x[0], x[1], 0.0, 0.0]);
+        let m = a.min_into(L::splat(f64::INFINITY)).min_lane();
+        assert_eq!(m, -2.5);
+        assert_eq!(L::splat(f64::NAN).max_into(a).max_lane(), 3.0);
+        out
+    }
+
+    #[test]
+    fn lanes_compute_the_scalar_expressions() {
+        let x: [f64; 4] = [0.1, 1.7, -2.5, 3.0];
+        let want: [f64; 4] = std::array::from_fn(|k| {
+            let a = x[k];
+            let r = ((a * a + 3.0) / 3.0).sqrt() - a.abs() + crate::math::sgn(-a);
+            if k < 3 {
+                if a > 1.0 {
+                    r
+                } else {
+                    a
+                }
+            } else {
+                0.0
+            }
+        });
+        assert_eq!(lanes::<V4>(x), want);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            assert_eq!(lanes::<Avx>(x), want);
+        }
+    }
+}

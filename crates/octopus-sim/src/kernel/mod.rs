@@ -1,0 +1,456 @@
+//! The fast evaluation of a scene's forces: the assembled force terms compiled into kernels
+//! over padded struct-of-arrays particle data, specialised to the arm's ladder of node pairs.
+//!
+//! The terms in [`crate::forces`] work one item at a time on [`Bodies`] and stay the reference.
+//! The kernels compute the same expressions, operation for operation, but four compartments or
+//! nodes at a time on contiguous arrays, and add the forces on each particle *in the order the
+//! reference adds them*, so the results are bit for bit the reference's (the `golden` test
+//! pins the default trajectories, the `pruning` test compares evaluations). One evaluation:
+//!
+//! 1. load: the base pair from `(θ, ω)`, every other particle from the state;
+//! 2. [`ladder`]: pressure, muscles and friction of the arm, summed per node in the
+//!    reference's order; friction of the food;
+//! 3. repulsion (the reference's pairs, in the order of its sort-and-sweep), then gravity and
+//!    buoyancy;
+//! 4. the derivative: velocities, and forces times reciprocal masses.
+//!
+//! Arrays hold the upper nodes at `0..=C`, the lower nodes at `S..=S+C` and the food from
+//! `2S`, where the section length `S` leaves room for whole chunks of four. A scene whose terms
+//! do not have the ladder shape (terms edited by hand, say) is not compiled, and
+//! [`Dynamics`](crate::dynamics::Dynamics) evaluates the reference terms instead.
+//!
+//! The kernels are compiled twice, for plain x86-64 and for AVX2, chosen when the processor
+//! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
+
+mod ladder;
+mod lanes;
+mod repulsion;
+pub(crate) mod vector;
+mod weight;
+
+use crate::bodies::{Bodies, Layout};
+use crate::forces::{Base, ForceTerm};
+use crate::math::Vec2;
+
+use ladder::Ladder;
+#[cfg(target_arch = "x86_64")]
+use lanes::Avx;
+use lanes::{Lane, V4};
+use repulsion::SweepRepulsion;
+use weight::Weight;
+
+/// Positions, velocities and accumulated forces of every particle, as padded arrays: upper
+/// nodes at `0..=c`, lower nodes at `stride..=stride + c`, food from `2 stride`.
+#[derive(Debug, Clone)]
+pub(crate) struct Particles {
+    pub px: Vec<f64>,
+    pub py: Vec<f64>,
+    pub vx: Vec<f64>,
+    pub vy: Vec<f64>,
+    pub fx: Vec<f64>,
+    pub fy: Vec<f64>,
+    /// Compartments `C`.
+    pub c: usize,
+    /// Section length `S`.
+    pub stride: usize,
+    /// Food pieces.
+    pub food: usize,
+}
+
+impl Particles {
+    fn new(c: usize, food: usize) -> Self {
+        // Chunks of four read up to index c + 4 of a section (nodes j..j+4 for j <= c, and
+        // compartments i+1..i+5 for i < c).
+        let stride = 4 * (c + 1).div_ceil(4) + 4;
+        // The food section is padded too, for whole chunks of four.
+        let n = 2 * stride + 4 * food.div_ceil(4);
+        let z = vec![0.0; n];
+        Particles {
+            px: z.clone(),
+            py: z.clone(),
+            vx: z.clone(),
+            vy: z.clone(),
+            fx: z.clone(),
+            fy: z,
+            c,
+            stride,
+            food,
+        }
+    }
+
+    /// Array index of reference particle `i` (`[U_0..U_C, L_0..L_C, food..]`).
+    pub fn slot(&self, i: usize) -> usize {
+        let side = self.c + 1;
+        match i {
+            i if i < side => i,
+            i if i < 2 * side => self.stride + i - side,
+            i => 2 * self.stride + i - 2 * side,
+        }
+    }
+
+    /// Array indices of the food.
+    pub fn food_range(&self) -> std::ops::Range<usize> {
+        2 * self.stride..2 * self.stride + self.food
+    }
+
+    /// Array indices of the upper nodes, the lower nodes and the food.
+    pub fn sections(&self) -> [std::ops::Range<usize>; 3] {
+        let s = self.stride;
+        [0..self.c + 1, s..s + self.c + 1, self.food_range()]
+    }
+}
+
+/// The compiled force terms of one scene, in the reference order: pressure, muscles, friction,
+/// repulsion, gravity and buoyancy.
+#[derive(Debug, Clone)]
+pub(crate) struct ArmKernel {
+    p: Particles,
+    inv_mass: Vec<f64>,
+    /// `active` of the food, indexed like the arrays.
+    active: Vec<bool>,
+    ladder: Ladder,
+    /// `−k` of the food's friction (isotropic under either law).
+    food_friction: Option<f64>,
+    repulsion: Option<SweepRepulsion>,
+    weight: Option<Weight>,
+    /// Run the copy of the kernels compiled for AVX2 (checked once, when compiled).
+    avx2: bool,
+}
+
+impl ArmKernel {
+    /// Compiles `terms` (as [`Dynamics::new`](crate::dynamics::Dynamics::new) assembles them),
+    /// or `None` when they do not have the ladder shape and order.
+    pub fn compile(layout: Layout, terms: &[ForceTerm], mass: &[f64]) -> Option<Self> {
+        let c = layout.compartments;
+        let n = layout.particles();
+        if mass.len() != n || c == 0 {
+            return None;
+        }
+        let p = Particles::new(c, layout.food);
+        let len = p.px.len();
+        // Padding lanes get a unit mass, so that every lane stays finite.
+        let mut padded = vec![1.0; len];
+        for (i, m) in mass.iter().enumerate() {
+            padded[p.slot(i)] = *m;
+        }
+        let slots: Vec<usize> = (0..n).map(|i| p.slot(i)).collect();
+        let mut k = ArmKernel {
+            inv_mass: padded.iter().map(|m| 1.0 / m).collect(),
+            active: vec![true; len],
+            ladder: Ladder::new(c),
+            food_friction: None,
+            repulsion: None,
+            weight: None,
+            avx2: avx2_available(),
+            p,
+        };
+        // Each stage may appear once, in this order.
+        let mut stage = 0;
+        let mut i = 0;
+        while i < terms.len() {
+            let next = terms.get(i + 1);
+            let (s, used) = match &terms[i] {
+                ForceTerm::Pressure(t) => {
+                    k.ladder.set_pressure(&layout, t)?;
+                    (1, 1)
+                }
+                ForceTerm::Muscles(t) => {
+                    k.ladder.set_muscles(&layout, t)?;
+                    (2, 1)
+                }
+                ForceTerm::IsotropicFriction(t) => {
+                    t.particles.iter().copied().eq(0..n).then_some(())?;
+                    k.ladder.set_isotropic(t.k);
+                    k.food_friction = Some(-t.k);
+                    (3, 1)
+                }
+                ForceTerm::AnisotropicFriction(t) => {
+                    k.ladder.set_friction(&layout, t)?;
+                    let food = (0..layout.food).map(|f| layout.food(f));
+                    t.food.iter().copied().eq(food).then_some(())?;
+                    k.food_friction = Some(-t.k_n);
+                    (3, 1)
+                }
+                ForceTerm::Repulsion(t) => {
+                    k.repulsion = Some(SweepRepulsion::compile(t, &slots, len)?);
+                    (4, 1)
+                }
+                ForceTerm::Weight(t) => {
+                    k.weight = Some(Weight::net(t, &padded));
+                    (5, 1)
+                }
+                ForceTerm::Gravity(g) => match next {
+                    Some(ForceTerm::Buoyancy(b)) if b.g == g.g => {
+                        k.weight = Some(Weight::separate(b, &padded));
+                        (5, 2)
+                    }
+                    _ => return None,
+                },
+                ForceTerm::Buoyancy(_) => return None,
+            };
+            if s <= stage {
+                return None;
+            }
+            stage = s;
+            i += used;
+        }
+        Some(k)
+    }
+
+    /// Writes `f(y)` into `dy` and the particle positions and velocities into `bodies` (its
+    /// forces are left alone).
+    pub fn derivative(
+        &mut self,
+        base: &Base,
+        bodies: &mut Bodies,
+        activation: &[f64],
+        y: &[f64],
+        dy: &mut [f64],
+    ) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: the processor supports AVX2 (`avx2_available`), which is all a function
+            // compiled with that target feature requires of its caller.
+            #[allow(unsafe_code)]
+            unsafe {
+                return self.derivative_avx2(base, bodies, activation, y, dy);
+            }
+        }
+        self.evaluate::<V4>(base, bodies, activation, y, dy)
+    }
+
+    /// Runs the portable kernels even where AVX2 is available (for tests).
+    #[cfg(test)]
+    pub fn set_avx2(&mut self, on: bool) {
+        self.avx2 = on && avx2_available();
+    }
+
+    /// [`evaluate`](Self::evaluate) compiled for AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[allow(unsafe_code)]
+    unsafe fn derivative_avx2(
+        &mut self,
+        base: &Base,
+        bodies: &mut Bodies,
+        activation: &[f64],
+        y: &[f64],
+        dy: &mut [f64],
+    ) {
+        self.evaluate::<Avx>(base, bodies, activation, y, dy)
+    }
+
+    #[inline(always)]
+    fn evaluate<L: Lane>(
+        &mut self,
+        base: &Base,
+        bodies: &mut Bodies,
+        activation: &[f64],
+        y: &[f64],
+        dy: &mut [f64],
+    ) {
+        self.load::<L>(base, bodies, y);
+        self.forces::<L>(activation);
+        let p = &self.p;
+        let (u0, l0) = (0, p.stride);
+        dy[0] = y[1];
+        dy[1] = base.alpha(
+            Vec2::new(p.px[u0], p.py[u0]),
+            Vec2::new(p.fx[u0], p.fy[u0]),
+            Vec2::new(p.fx[l0], p.fy[l0]),
+            self.inv_mass[u0],
+        );
+        // Slots 0..C hold U_1..U_C, slots C..2C hold L_1..L_C, then the food.
+        let c = p.c;
+        let yf = &y[2 + 8 * c..];
+        let (du, rest) = dy[2..].split_at_mut(4 * c);
+        let (dl, df) = rest.split_at_mut(4 * c);
+        let (im, s) = (&self.inv_mass, p.stride);
+        write::<L>(
+            du,
+            [&p.vx[1..], &p.vy[1..], &p.fx[1..], &p.fy[1..], &im[1..]],
+        );
+        let l = s + 1;
+        write::<L>(
+            dl,
+            [&p.vx[l..], &p.vy[l..], &p.fx[l..], &p.fy[l..], &im[l..]],
+        );
+        // Food (eaten food does not move).
+        let f = p.food_range().start;
+        for (k, (d, q)) in df.chunks_exact_mut(4).zip(yf.chunks_exact(4)).enumerate() {
+            let i = f + k;
+            if self.active[i] {
+                d.copy_from_slice(&[q[2], q[3], p.fx[i] * im[i], p.fy[i] * im[i]]);
+            } else {
+                d.fill(0.0);
+            }
+        }
+    }
+
+    /// Places the base from `(θ, ω)` and copies every other particle out of the state.
+    #[inline(always)]
+    fn load<L: Lane>(&mut self, base: &Base, bodies: &mut Bodies, y: &[f64]) {
+        let p = &mut self.p;
+        let (c, s) = (p.c, p.stride);
+        let [pu, pl, vu, vl] = base.placement(y[0], y[1]);
+        for (i, q, v) in [(0, pu, vu), (s, pl, vl)] {
+            p.px[i] = q.x;
+            p.py[i] = q.y;
+            p.vx[i] = v.x;
+            p.vy[i] = v.y;
+        }
+        let (yu, rest) = y[2..].split_at(4 * c);
+        let (yl, yf) = rest.split_at(4 * c);
+        read::<L>(
+            yu,
+            [
+                &mut p.px[1..],
+                &mut p.py[1..],
+                &mut p.vx[1..],
+                &mut p.vy[1..],
+            ],
+        );
+        read::<L>(
+            yl,
+            [
+                &mut p.px[s + 1..],
+                &mut p.py[s + 1..],
+                &mut p.vx[s + 1..],
+                &mut p.vy[s + 1..],
+            ],
+        );
+        let f = p.food_range().start;
+        for (k, q) in yf.chunks_exact(4).enumerate() {
+            (p.px[f + k], p.py[f + k], p.vx[f + k], p.vy[f + k]) = (q[0], q[1], q[2], q[3]);
+        }
+        // The reference's scratch arrays hold the evaluated state too.
+        let pos: &mut [f64] = bytemuck::cast_slice_mut(&mut bodies.pos);
+        let vel: &mut [f64] = bytemuck::cast_slice_mut(&mut bodies.vel);
+        let mut k = 0;
+        for range in p.sections() {
+            let n = range.len();
+            pairs::<L>(
+                &mut pos[2 * k..2 * (k + n)],
+                &p.px[range.clone()],
+                &p.py[range.clone()],
+            );
+            pairs::<L>(
+                &mut vel[2 * k..2 * (k + n)],
+                &p.vx[range.clone()],
+                &p.vy[range],
+            );
+            k += n;
+        }
+        for (a, b) in self.active[f..]
+            .iter_mut()
+            .zip(&bodies.active[2 * (c + 1)..])
+        {
+            *a = *b;
+        }
+    }
+
+    /// Every compiled term, in the reference order.
+    #[inline(always)]
+    fn forces<L: Lane>(&mut self, activation: &[f64]) {
+        let p = &mut self.p;
+        self.ladder.run::<L>(p, activation);
+        // Food: its friction, starting from zero.
+        for i in p.food_range() {
+            let (vx, vy) = (p.vx[i], p.vy[i]);
+            (p.fx[i], p.fy[i]) = match self.food_friction {
+                Some(nk) if self.active[i] => {
+                    let s = nk * (vx * vx + vy * vy).sqrt();
+                    (0.0 + vx * s, 0.0 + vy * s)
+                }
+                _ => (0.0, 0.0),
+            };
+        }
+        if let Some(t) = &mut self.repulsion {
+            t.apply::<L>(p, &self.active);
+        }
+        if let Some(t) = &self.weight {
+            t.apply::<L>(p, &self.active);
+        }
+    }
+}
+
+/// Copies `(x, y, vx, vy)` slots into the four arrays `to`, four slots at a time.
+#[inline(always)]
+fn read<L: Lane>(slots: &[f64], to: [&mut [f64]; 4]) {
+    let [x, y, vx, vy] = to;
+    let (groups, rest) = slots.as_chunks::<16>();
+    for (g, q) in groups.iter().enumerate() {
+        let (rows, _) = q.as_chunks::<4>();
+        let rows = [
+            L::get(&rows[0]),
+            L::get(&rows[1]),
+            L::get(&rows[2]),
+            L::get(&rows[3]),
+        ];
+        let [a, b, c, d] = L::transpose(rows);
+        a.store(x, 4 * g);
+        b.store(y, 4 * g);
+        c.store(vx, 4 * g);
+        d.store(vy, 4 * g);
+    }
+    let first = 4 * groups.len();
+    for (k, q) in rest.chunks_exact(4).enumerate() {
+        let i = first + k;
+        (x[i], y[i], vx[i], vy[i]) = (q[0], q[1], q[2], q[3]);
+    }
+}
+
+/// Writes the derivative of `(x, y, vx, vy)` slots: the velocities, and the forces times the
+/// reciprocal masses, from `[vx, vy, fx, fy, 1/m]`, four slots at a time.
+#[inline(always)]
+fn write<L: Lane>(d: &mut [f64], from: [&[f64]; 5]) {
+    let [vx, vy, fx, fy, im] = from;
+    let (groups, rest) = d.as_chunks_mut::<16>();
+    for (g, q) in groups.iter_mut().enumerate() {
+        let i = 4 * g;
+        let m = L::load(im, i);
+        let rows = [
+            L::load(vx, i),
+            L::load(vy, i),
+            L::load(fx, i) * m,
+            L::load(fy, i) * m,
+        ];
+        let (out, _) = q.as_chunks_mut::<4>();
+        for (o, r) in out.iter_mut().zip(L::transpose(rows)) {
+            r.put(o);
+        }
+    }
+    let first = 4 * groups.len();
+    for (k, q) in rest.chunks_exact_mut(4).enumerate() {
+        let i = first + k;
+        q.copy_from_slice(&[vx[i], vy[i], fx[i] * im[i], fy[i] * im[i]]);
+    }
+}
+
+/// Writes `(x[i], y[i])` pairs into `out`, four at a time.
+#[inline(always)]
+fn pairs<L: Lane>(out: &mut [f64], x: &[f64], y: &[f64]) {
+    let (groups, rest) = out.as_chunks_mut::<8>();
+    for (g, o) in groups.iter_mut().enumerate() {
+        let (o, _) = o.as_chunks_mut::<4>();
+        let [a, b] = L::interleave(L::load(x, 4 * g), L::load(y, 4 * g));
+        a.put(&mut o[0]);
+        b.put(&mut o[1]);
+    }
+    let first = 4 * groups.len();
+    for (k, o) in rest.chunks_exact_mut(2).enumerate() {
+        (o[0], o[1]) = (x[first + k], y[first + k]);
+    }
+}
+
+/// True when the processor supports AVX2.
+pub(crate) fn avx2_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx2")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
