@@ -3,7 +3,8 @@
 //! 40 actions of a fixed pattern (the arm bent, some pairs within the repulsion threshold).
 //!
 //! Run: `cargo bench -p octopus-sim --bench forces` (add `-- derivative` to filter).
-#![allow(missing_docs)] // criterion_group! generates undocumented functions
+// `criterion_group!` defines a function that cannot carry a doc comment.
+#![allow(missing_docs)]
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion};
 use octopus_sim::dynamics::Dynamics;

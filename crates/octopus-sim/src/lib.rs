@@ -18,7 +18,7 @@
 //! - [`integrators`]: the integrator interface; RK4 (the default), Dormand–Prince 5(4),
 //!   symplectic Euler and the Rosenbrock method ROS2.
 //! - [`task`]: food and target task trackers.
-//! - [`env`]: the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
+//! - [`env`](mod@env): the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
 //!
 //! # Example
 //! ```
@@ -31,11 +31,9 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 #![deny(missing_docs)]
-// NOTE: `!(x > 0.0)` is written on purpose throughout: unlike `x <= 0.0` it is also true for
-// NaN, which is exactly what the validity checks must catch.
+// NOTE: comparisons such as `!(x > 0.0)` are written that way on purpose: a NaN must take the
+// same branch as in the reference terms (and as in the 2006 program).
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
-// Numeric kernels walk several flat arrays in lockstep by index; iterator zips would hide that.
-#![allow(clippy::needless_range_loop)]
 
 pub mod bodies;
 pub mod constants;

@@ -1,4 +1,3 @@
-#![allow(clippy::needless_range_loop)]
 //! The default integrator's trajectories are pinned: optimisations of the force terms and the
 //! integrator must not move them by more than 1e-12.
 //!
@@ -43,13 +42,12 @@ fn run(name: &str, sequence: &str) -> Vec<Vec<f64>> {
     let mut env = Env::new(scene).unwrap();
     env.reset(Some(0), &ResetOptions::default()).unwrap();
     let n = env.spec().action_space.len();
-    let last = *CHECKPOINTS.last().unwrap();
-    let random = common::random_actions(11, n, last);
+    let random = common::random_actions(11, n, *CHECKPOINTS.last().unwrap());
     let mut out = Vec::new();
-    for k in 0..last {
+    for (k, r) in random.iter().enumerate() {
         let a = match sequence {
             "pattern" => pattern(n, k),
-            _ => random[k].clone(),
+            _ => r.clone(),
         };
         let step = env.step(&a).unwrap();
         assert!(

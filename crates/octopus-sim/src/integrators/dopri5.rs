@@ -96,6 +96,7 @@ impl Dopri5 {
     /// One trial step of length `h` from `y` (with `k[0] = f(y)`): the candidate in `next`,
     /// its stage derivatives, and the scaled RMS error.
     fn attempt<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &[f64], h: f64) -> f64 {
+        #[allow(clippy::needless_range_loop)] // one index into several arrays
         for s in 1..7 {
             let a = &A[s];
             let (done, rest) = self.k.split_at_mut(s);

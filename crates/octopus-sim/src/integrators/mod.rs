@@ -1,5 +1,5 @@
 //! Time integrators behind one small interface, chosen in the scene
-//! ([`IntegratorSpec`](crate::scene::IntegratorSpec)).
+//! ([`crate::scene::IntegratorSpec`]).
 //!
 //! All work on the flat state vector in buffers allocated when they are built, so advancing
 //! never allocates:

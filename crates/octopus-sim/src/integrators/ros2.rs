@@ -64,6 +64,7 @@ impl Ros2 {
     fn jacobian<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &[f64]) {
         let n = self.n;
         self.tmp.copy_from_slice(y);
+        #[allow(clippy::needless_range_loop)] // one index into several arrays
         for j in 0..n {
             let d = 1e-7 * y[j].abs().max(1.0);
             self.tmp[j] = y[j] + d;

@@ -29,6 +29,7 @@ impl SymplecticEuler {
     pub fn step<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64) {
         sys.derivative(y, &mut self.dy);
         self.evaluations += 1;
+        #[allow(clippy::needless_range_loop)] // index i is also another entry's
         for i in 0..y.len() {
             match sys.velocity_of(i) {
                 Some(j) => y[i] += h * (self.dy[i] + h * self.dy[j]),
