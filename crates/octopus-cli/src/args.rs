@@ -25,6 +25,33 @@ pub enum Command {
     Serve(ServeArgs),
     /// List the built-in scene names, one per line.
     Scenes,
+    /// Run a benchmark (build with --release): results on stdout, CSV and SVG in --out.
+    Bench(BenchArgs),
+}
+
+/// Flags of `octopus bench`.
+#[derive(Debug, Args)]
+pub struct BenchArgs {
+    /// Which benchmark.
+    #[arg(value_enum)]
+    pub which: BenchKind,
+    /// Directory for the CSV and SVG outputs.
+    #[arg(long, default_value = "docs/bench")]
+    pub out: std::path::PathBuf,
+    /// A small version, to check that everything works.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// The benchmarks of `octopus bench`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum BenchKind {
+    /// Actions per second and the cost-against-compartments exponent.
+    Speed,
+    /// Run time against error for each integrator (work-precision).
+    Accuracy,
+    /// The largest stable step of each integrator on each scene.
+    Stability,
 }
 
 /// Flags of `octopus serve`.

@@ -29,6 +29,46 @@ fn main() -> ExitCode {
             ExitCode::SUCCESS
         }
         Command::Serve(args) => serve(args),
+        Command::Bench(args) => bench(&args),
+    }
+}
+
+/// Runs one benchmark of the octopus-bench library.
+fn bench(args: &args::BenchArgs) -> ExitCode {
+    use octopus_bench::{AccuracyArgs, SpeedArgs, StabilityArgs};
+    let out = &mut std::io::stdout();
+    let result = match args.which {
+        args::BenchKind::Speed => {
+            let a = if args.quick {
+                SpeedArgs::quick()
+            } else {
+                SpeedArgs::default()
+            };
+            octopus_bench::speed(&a, &args.out, out).map(drop)
+        }
+        args::BenchKind::Accuracy => {
+            let a = if args.quick {
+                AccuracyArgs::quick()
+            } else {
+                AccuracyArgs::default()
+            };
+            octopus_bench::accuracy(&a, &args.out, out).map(drop)
+        }
+        args::BenchKind::Stability => {
+            let a = if args.quick {
+                StabilityArgs::quick()
+            } else {
+                StabilityArgs::default()
+            };
+            octopus_bench::stability(&a, &args.out, out).map(drop)
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("octopus: {e}");
+            ExitCode::FAILURE
+        }
     }
 }
 
