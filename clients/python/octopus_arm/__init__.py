@@ -2,6 +2,8 @@
 
 * :class:`Client` -- a dependency-free client of the line-delimited JSON protocol.
 * :mod:`octopus_arm.gym` -- a Gymnasium environment built on it (needs the ``gym`` extra).
+* :mod:`octopus_arm.vector` -- a Gymnasium vector environment: N arms stepped by the server as
+  one batch over one connection (needs the ``gym`` extra).
 """
 
 from .client import (

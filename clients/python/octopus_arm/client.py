@@ -22,6 +22,7 @@ Example::
 from __future__ import annotations
 
 import json
+import operator
 import socket
 import sys
 import threading
@@ -49,6 +50,8 @@ __all__ = [
     "Observation",
     "StepResult",
     "ResetResult",
+    "BatchResetResult",
+    "BatchStepResult",
 ]
 
 #: Address the server binds by default.
@@ -72,6 +75,10 @@ Observation = List[float]
 ResetResult = Tuple[Observation, Dict[str, Any]]
 StepResult = Tuple[Observation, float, bool, bool, Dict[str, Any]]
 Action = Union[Sequence[float], Any]  # any sequence of numbers or an object with .tolist()
+BatchResetResult = Tuple[List[Observation], List[Dict[str, Any]]]
+BatchStepResult = Tuple[
+    List[Observation], List[float], List[bool], List[bool], List[Dict[str, Any]]
+]
 
 
 class BoxSpace(TypedDict):
@@ -191,6 +198,9 @@ class Client:
         self.server_info: Optional[Dict[str, Any]] = None
         #: The spec of the environment made by the last successful :meth:`make`.
         self.env_spec: Optional[EnvSpec] = None
+        #: The number of environments of the batch made by the last successful
+        #: :meth:`make` (``None`` when it made a single environment).
+        self.batch_count: Optional[int] = None
         self._sock: Optional[socket.socket] = None
         self._rfile: Any = None
         self._next_id = 0
@@ -412,6 +422,8 @@ class Client:
         *,
         overrides: Optional[Mapping[str, float]] = None,
         clamp_actions: Optional[bool] = None,
+        count: Optional[int] = None,
+        autoreset: Optional[str] = None,
         **extra: Any,
     ) -> EnvSpec:
         """Create the connection's environment (replacing any previous one).
@@ -422,10 +434,17 @@ class Client:
             overrides: Scene constants to override, e.g. ``{"pressure": 12.0}``.
             clamp_actions: Clamp out-of-range actions to [0, 1] instead of
                 rejecting them with ``bad_action``.
+            count: Make a batch of this many environments of the scene instead
+                of one (protocol 4.10); use :meth:`reset_batch`,
+                :meth:`step_batch` and :meth:`observe_batch` with it.
+            autoreset: A batch's autoreset mode, ``"next_step"`` (the server's
+                default, Gymnasium's ``NEXT_STEP``) or ``"disabled"``.
             **extra: Further ``make`` fields, passed through unchanged.
 
         Returns:
-            The environment's spec (also kept in :attr:`env_spec`).
+            The environment's spec (also kept in :attr:`env_spec`); for a batch,
+            the spec of each of its environments (the count is kept in
+            :attr:`batch_count`).
 
         Raises:
             OctopusError: ``unknown_scene``, ``invalid_scene``, ``bad_request``, ...
@@ -437,12 +456,17 @@ class Client:
             data["overrides"] = dict(overrides)
         if clamp_actions is not None:
             data["clamp_actions"] = bool(clamp_actions)
+        if count is not None:
+            data["count"] = int(count)
+        if autoreset is not None:
+            data["autoreset"] = autoreset
         data.update(extra)
         reply = self.request("make", data)
         spec = reply.get("spec")
         if type(spec) is not dict:
             raise ProtocolError(f"make reply has no spec object: {reply!r}")
         self.env_spec = spec  # type: ignore[assignment]
+        self.batch_count = reply.get("count")
         return spec  # type: ignore[return-value]
 
     def spec(self) -> EnvSpec:
@@ -503,6 +527,76 @@ class Client:
             )
         except KeyError as exc:
             raise ProtocolError(f"step reply lacks field {exc}: {reply!r}") from None
+
+    def reset_batch(
+        self,
+        seed: Union[int, Sequence[Optional[int]], None] = None,
+        options: Optional[Mapping[str, Any]] = None,
+    ) -> BatchResetResult:
+        """Start a new episode in every environment of a batch.
+
+        Args:
+            seed: ``None`` (each environment keeps its seed in force and starts
+                its next episode), an integer ``s`` (environment ``i`` gets
+                ``s + i``), or a list with one seed (or ``None``) per environment.
+            options: Reset options, the same for every environment.
+
+        Returns:
+            ``(observations, infos)``, one entry per environment.
+
+        Raises:
+            OctopusError: ``no_env``; ``bad_request`` for a wrong number of seeds,
+                bad options, or a session with a single environment.
+        """
+        data: Dict[str, Any] = {}
+        if seed is not None:
+            try:
+                data["seed"] = operator.index(seed)  # an int, or a numpy integer
+            except TypeError:
+                data["seeds"] = [None if s is None else operator.index(s) for s in _as_list(seed)]
+        if options is not None:
+            data["options"] = options
+        reply = self.request("reset", data)
+        try:
+            return reply["observations"], reply["infos"]
+        except KeyError as exc:
+            raise ProtocolError(f"batch reset reply lacks field {exc}: {reply!r}") from None
+
+    def step_batch(self, actions: Any) -> BatchStepResult:
+        """Step every environment of a batch, environment ``i`` with ``actions[i]``.
+
+        Args:
+            actions: One action per environment: a list of lists, or a 2-D numpy
+                array of shape ``(count, action_dim)``.
+
+        Returns:
+            ``(observations, rewards, terminated, truncated, infos)``, each a list
+            with one entry per environment.  With ``next_step`` autoreset an
+            environment whose episode ended on the previous step is reset instead
+            (reward 0, its info's ``autoreset`` holds the new seed and episode).
+
+        Raises:
+            OctopusError: ``bad_action`` naming the environment (nothing steps),
+                ``no_episode``, ``episode_over`` (autoreset disabled), ``no_env``.
+        """
+        reply = self.request("step", {"actions": [_as_list(a) for a in _as_list(actions)]})
+        try:
+            return (
+                reply["observations"],
+                reply["rewards"],
+                reply["terminated"],
+                reply["truncated"],
+                reply["infos"],
+            )
+        except KeyError as exc:
+            raise ProtocolError(f"batch step reply lacks field {exc}: {reply!r}") from None
+
+    def observe_batch(self) -> List[Observation]:
+        """Return the current observation of every environment of a batch."""
+        reply = self.request("observe")
+        if "observations" not in reply:
+            raise ProtocolError(f"observe reply lacks field 'observations': {reply!r}")
+        return reply["observations"]
 
     def observe(self) -> Observation:
         """Return the current observation without advancing the simulation."""

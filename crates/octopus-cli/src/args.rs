@@ -2,8 +2,9 @@
 
 use clap::{Args, Parser, Subcommand};
 use octopus_server::limits::{
-    AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_COMPARTMENTS,
-    DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS, DEFAULT_PORT, TOKEN_ENV,
+    default_sim_threads, AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_BATCH,
+    DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS,
+    DEFAULT_PORT, TOKEN_ENV,
 };
 use octopus_server::Config;
 use std::net::IpAddr;
@@ -96,6 +97,15 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = DEFAULT_MAX_TARGETS)]
     pub max_targets: usize,
 
+    /// Maximum environments per batched `make` (its `count`).
+    #[arg(long, default_value_t = DEFAULT_MAX_BATCH, value_parser = at_least_one)]
+    pub max_batch: usize,
+
+    /// Worker threads that step the environments of batched sessions, shared
+    /// by all sessions [default: the number of cores].
+    #[arg(long, value_parser = at_least_one)]
+    pub sim_threads: Option<usize>,
+
     /// Access token clients must send in `hello` before anything else.
     /// Required to bind an address other than loopback.
     #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
@@ -121,6 +131,8 @@ impl ServeArgs {
             max_food: self.max_food,
             max_targets: self.max_targets,
             token,
+            max_batch: self.max_batch,
+            sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
         })
     }
 }

@@ -138,6 +138,17 @@ impl ProtoError {
     }
 }
 
+impl ProtoError {
+    /// The refusal of a single-environment command (`get_state`,
+    /// `set_state`) in a session that holds a batch of `count`.
+    pub fn single_env_only(count: usize) -> Self {
+        Self::bad_request(format!(
+            "this session holds a batch of {count} environments and this command works on a \
+             single environment: make without `count` to use it"
+        ))
+    }
+}
+
 /// Maps the simulation's errors to protocol errors; the sim's messages
 /// already say what was wrong and what was expected.
 impl From<octopus_sim::EnvError> for ProtoError {

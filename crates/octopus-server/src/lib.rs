@@ -13,6 +13,8 @@
 //! - [`protocol`]: the wire types (requests, replies, errors), defined once.
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: the per-session simulation thread and its handle.
+//! - [`batch`]: several environments in one session, stepped in parallel on
+//!   the shared [`sim_pool`].
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
 //!
@@ -24,6 +26,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod batch;
 pub mod command;
 pub mod connection;
 pub mod error;
@@ -32,6 +35,7 @@ pub mod protocol;
 pub mod server;
 pub mod session;
 pub mod shutdown;
+pub mod sim_pool;
 
 pub use error::{Error, ErrorCode, ProtoError};
 pub use limits::Config;

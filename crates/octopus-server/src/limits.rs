@@ -39,6 +39,19 @@ pub const DEFAULT_MAX_FOOD: usize = 100;
 /// Default maximum number of targets in a scene accepted by `make`.
 pub const DEFAULT_MAX_TARGETS: usize = 100;
 
+/// Default maximum number of environments one batched `make` (`count`) may
+/// create. Every environment of a batch is stepped by every `step`, so this
+/// bounds the work and the reply size of one request (64 `food` arms reply
+/// with about 150 KB); a batch's actions must also fit in
+/// [`MAX_LINE_BYTES`], which at 36 actions each allows about 1,500 arms.
+pub const DEFAULT_MAX_BATCH: usize = 256;
+
+/// The number of simulation worker threads the server uses by default for
+/// batched sessions: one per core the process may run on (1 if unknown).
+pub fn default_sim_threads() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
 /// How long the server tries to deliver an unsolicited error line (`busy`,
 /// `timeout`, `shutting_down`) before giving up on a client that does not
 /// read: these lines are a courtesy and must never hold up the server.
@@ -100,6 +113,12 @@ pub struct Config {
     /// Access token every session must present in `hello` before any other
     /// request (default: none, for loopback use).
     pub token: Option<AccessToken>,
+    /// Maximum environments per batched `make` (default: [`DEFAULT_MAX_BATCH`]).
+    pub max_batch: usize,
+    /// Worker threads that step the environments of batched sessions, shared
+    /// by all sessions (default: [`default_sim_threads`]). With 1, a batch is
+    /// stepped on its session's own thread, one environment after another.
+    pub sim_threads: usize,
 }
 
 impl Default for Config {
@@ -112,6 +131,8 @@ impl Default for Config {
             max_food: DEFAULT_MAX_FOOD,
             max_targets: DEFAULT_MAX_TARGETS,
             token: None,
+            max_batch: DEFAULT_MAX_BATCH,
+            sim_threads: default_sim_threads(),
         }
     }
 }
@@ -129,6 +150,12 @@ impl Config {
         }
         if self.max_connections == 0 {
             return Err("max_connections must be at least 1".to_string());
+        }
+        if self.max_batch == 0 {
+            return Err("max_batch must be at least 1".to_string());
+        }
+        if self.sim_threads == 0 {
+            return Err("sim_threads must be at least 1".to_string());
         }
         Ok(())
     }

@@ -33,6 +33,7 @@ pub const CAPABILITIES: &[&str] = &[
     "set_state",
     "spec",
     "pipelining",
+    "batch",
 ];
 
 /// The top-level fields a request may have.
@@ -243,6 +244,27 @@ pub struct MakeRequest {
     /// Clamp finite out-of-range actions instead of refusing them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clamp_actions: Option<bool>,
+    /// Make a batch of this many environments of the scene (PROTOCOL.md
+    /// 4.10); `None` = one environment, as without batching.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub count: Option<u64>,
+    /// How a batch restarts finished episodes; only with `count`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub autoreset: Option<AutoresetMode>,
+}
+
+/// How a batch restarts environments whose episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AutoresetMode {
+    /// Gymnasium's `NEXT_STEP`: the `step` after the one that ended an
+    /// environment's episode resets it instead of stepping it (its action is
+    /// ignored). The default for batches, as for Gymnasium's vector envs.
+    #[default]
+    NextStep,
+    /// No automatic reset: stepping a finished environment is
+    /// `episode_over` until the batch is reset.
+    Disabled,
 }
 
 /// A reset seed: any integer in 0 ..= 2^64 - 1.
@@ -282,6 +304,30 @@ pub struct ResetRequest {
     pub options: Option<ResetOptions>,
 }
 
+/// `reset` request data of a batch that gives one seed per environment
+/// (a request with `seeds`; see [`crate::command::Command::from_parts`]).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchResetRequest {
+    /// One seed per environment; `null` keeps that environment's seed in
+    /// force and starts its next episode.
+    pub seeds: Vec<Option<Seed>>,
+    /// Reset options, the same for every environment.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub options: Option<ResetOptions>,
+}
+
+/// `step` request data of a batch (a request with `actions`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BatchStepRequest {
+    /// One action per environment, each an array of numbers.
+    ///
+    /// Raw JSON, as in [`StepRequest`], so that every defect is a
+    /// `bad_action` naming the environment and the element.
+    pub actions: Vec<Value>,
+}
+
 /// `step` request data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -317,6 +363,8 @@ pub struct LimitsInfo {
     pub max_connections: usize,
     /// Idle timeout in seconds, `0` = none.
     pub idle_timeout_s: u64,
+    /// Maximum environments per batched `make`.
+    pub max_batch: usize,
 }
 
 /// `hello` reply data.
@@ -379,6 +427,61 @@ pub struct ObserveReply {
     pub observation: Vec<f64>,
 }
 
+/// `make` and `spec` reply data of a batch.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchSpecReply {
+    /// The spec of every environment of the batch (they are identical).
+    pub spec: EnvSpec,
+    /// The number of environments.
+    pub count: usize,
+    /// The batch's autoreset mode.
+    pub autoreset: AutoresetMode,
+}
+
+/// `reset` reply data of a batch: element `i` belongs to environment `i`.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchResetReply {
+    /// The first observation of each environment.
+    pub observations: Vec<Vec<f64>>,
+    /// Seed and episode number of each environment.
+    pub infos: Vec<ResetInfo>,
+}
+
+/// Per-environment `info` of a batched `step`.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchStepInfo {
+    /// As in a single `step`; for an environment reset by this step
+    /// instead, `elapsed_steps` is 0 and nothing was eaten or hit.
+    #[serde(flatten)]
+    pub step: StepInfo,
+    /// `null` when the environment stepped; the seed and episode of the new
+    /// episode when this step reset it (`next_step` autoreset).
+    pub autoreset: Option<ResetInfo>,
+}
+
+/// `step` reply data of a batch: element `i` belongs to environment `i`.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchStepReply {
+    /// Observations after the step (or the reset).
+    pub observations: Vec<Vec<f64>>,
+    /// Rewards; 0 for an environment reset by this step; non-finite as `null`.
+    #[serde(serialize_with = "all_finite_or_null")]
+    pub rewards: Vec<f64>,
+    /// Which tasks ended.
+    pub terminated: Vec<bool>,
+    /// Which time limits were reached.
+    pub truncated: Vec<bool>,
+    /// Per-environment details.
+    pub infos: Vec<BatchStepInfo>,
+}
+
+/// `observe` reply data of a batch.
+#[derive(Debug, Clone, Serialize)]
+pub struct BatchObserveReply {
+    /// The current observation of each environment.
+    pub observations: Vec<Vec<f64>>,
+}
+
 /// `get_state` reply data.
 #[derive(Debug, Clone, Serialize)]
 pub struct StateReply {
@@ -408,6 +511,21 @@ pub enum ReplyBody {
     Spec(SpecReply),
     /// `close`.
     Close(Empty),
+    /// `make` of a batch.
+    #[serde(rename = "make")]
+    BatchMake(BatchSpecReply),
+    /// `reset` of a batch.
+    #[serde(rename = "reset")]
+    BatchReset(BatchResetReply),
+    /// `step` of a batch.
+    #[serde(rename = "step")]
+    BatchStep(BatchStepReply),
+    /// `observe` of a batch.
+    #[serde(rename = "observe")]
+    BatchObserve(BatchObserveReply),
+    /// `spec` of a batch.
+    #[serde(rename = "spec")]
+    BatchSpec(BatchSpecReply),
 }
 
 /// The `error` object of an error reply.
@@ -499,6 +617,16 @@ fn finite_or_null<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     } else {
         s.serialize_none()
     }
+}
+
+/// [`finite_or_null`] for every element.
+fn all_finite_or_null<S: Serializer>(v: &[f64], s: S) -> Result<S::Ok, S::Error> {
+    use serde::ser::SerializeSeq;
+    let mut seq = s.serialize_seq(Some(v.len()))?;
+    for x in v {
+        seq.serialize_element(&x.is_finite().then_some(*x))?;
+    }
+    seq.end()
 }
 
 #[cfg(test)]

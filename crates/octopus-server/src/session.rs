@@ -8,6 +8,7 @@
 //! `buffered_client.rs`). The async handler only awaits the answer, so a
 //! slow scene in one session never delays the others.
 
+use crate::batch::Batch;
 use crate::error::ProtoError;
 use crate::limits::Config;
 use octopus_sim::Env;
@@ -26,11 +27,18 @@ pub struct Session {
     pub env: Option<Env>,
     /// The `clamp_actions` setting of that `make`.
     pub clamp_actions: bool,
+    /// The environments made by the last successful `make` with a `count`;
+    /// while there is a batch, `env` is `None`.
+    pub batch: Option<Batch>,
 }
 
 impl Session {
-    /// The environment, or `no_env`.
+    /// The environment, or `no_env`; refused in a batched session, so the
+    /// commands that work on one environment only say why.
     pub fn env(&mut self) -> Result<&mut Env, ProtoError> {
+        if let Some(batch) = &self.batch {
+            return Err(ProtoError::single_env_only(batch.len()));
+        }
         self.env.as_mut().ok_or_else(ProtoError::no_env)
     }
 }
@@ -63,6 +71,7 @@ impl SimHandle {
                     config,
                     env: None,
                     clamp_actions: false,
+                    batch: None,
                 };
                 while let Some(job) = rx.blocking_recv() {
                     // A panic in the simulation is a bug, not client input we
@@ -73,6 +82,7 @@ impl SimHandle {
                         tracing::error!("simulation panicked; environment discarded");
                         session.env = None;
                         session.clamp_actions = false;
+                        session.batch = None;
                     }
                 }
                 tracing::trace!("simulation thread stopped");

@@ -56,6 +56,7 @@ fn every_request_type_matches_the_schema() {
             scene: Some(SceneRef::Name("food".into())),
             overrides: Some([("pressure".to_string(), 12.0)].into_iter().collect()),
             clamp_actions: Some(true),
+            ..Default::default()
         }),
         Command::Make(MakeRequest {
             scene: Some(SceneRef::Inline(scene_map)),
@@ -121,6 +122,7 @@ fn every_reply_type_matches_the_schema() {
         max_targets: config.max_targets,
         max_connections: config.max_connections,
         idle_timeout_s: config.idle_timeout_s(),
+        max_batch: config.max_batch,
     };
     let bodies = vec![
         ReplyBody::Hello(octopus_server::protocol::HelloReply {

@@ -48,6 +48,7 @@ impl HelloRequest {
                 max_targets: config.max_targets,
                 max_connections: config.max_connections,
                 idle_timeout_s: config.idle_timeout_s(),
+                max_batch: config.max_batch,
             },
         }))
     }

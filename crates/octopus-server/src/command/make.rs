@@ -5,12 +5,15 @@
 //! ```text
 //! {"id":2,"type":"make","data":{"scene":"food","overrides":{"pressure":12.0},"clamp_actions":true}}
 //! {"id":2,"type":"make","data":{"spec":{"scene":"food","variant":"described",..}}}
+//! {"id":3,"type":"make","data":{"scene":"food","count":8,"autoreset":"next_step"}}
+//! {"id":3,"type":"make","data":{"spec":{..},"count":8,"autoreset":"next_step"}}
 //! ```
 
 use super::Context;
+use crate::batch::Batch;
 use crate::error::{ErrorCode, ProtoError};
 use crate::limits::Config;
-use crate::protocol::{MakeRequest, ReplyBody, SceneRef, SpecReply};
+use crate::protocol::{BatchSpecReply, MakeRequest, ReplyBody, SceneRef, SpecReply};
 use octopus_sim::{Env, Scene, BUILTIN_SCENES};
 use serde_json::Value;
 
@@ -19,23 +22,81 @@ impl MakeRequest {
     /// can be costly for big scenes) and swaps it in only on success, so a
     /// failed `make` leaves the previous environment untouched.
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+        let count = batch_count(self.count, self.autoreset.is_some(), ctx.config)?;
         ctx.sim
             .call(move |session| {
                 let scene = build_scene(self.scene, self.overrides.as_ref(), &session.config)?;
                 tracing::info!(
                     scene = %scene.name,
                     compartments = scene.compartments(),
+                    count = count.unwrap_or(1),
                     "make"
                 );
+                let clamp = self.clamp_actions.unwrap_or(false);
+                if let Some(count) = count {
+                    let autoreset = self.autoreset.unwrap_or_default();
+                    let pool =
+                        crate::sim_pool::shared(session.config.sim_threads).map_err(|e| {
+                            ProtoError::internal(format!(
+                                "cannot start the simulation threads: {e}"
+                            ))
+                        })?;
+                    let batch = Batch::new(scene, count, autoreset, pool).map_err(|e| {
+                        ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
+                    })?;
+                    let spec = batch.spec().clone();
+                    session.env = None;
+                    session.batch = Some(batch);
+                    session.clamp_actions = clamp;
+                    return Ok(ReplyBody::BatchMake(BatchSpecReply {
+                        spec,
+                        count,
+                        autoreset,
+                    }));
+                }
                 let env = Env::new(scene).map_err(|e| {
                     ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
                 })?;
                 let spec = env.spec().clone();
                 session.env = Some(env);
-                session.clamp_actions = self.clamp_actions.unwrap_or(false);
+                session.batch = None;
+                session.clamp_actions = clamp;
                 Ok(ReplyBody::Make(SpecReply { spec }))
             })
             .await
+    }
+}
+
+/// Checks a batch's `count` against the limit before anything is built;
+/// `None` means one environment without batching.
+fn batch_count(
+    count: Option<u64>,
+    autoreset: bool,
+    config: &Config,
+) -> Result<Option<usize>, ProtoError> {
+    let Some(count) = count else {
+        if autoreset {
+            return Err(ProtoError::bad_request(
+                "invalid `make` data: `autoreset` applies to batches only: give `count` too",
+            ));
+        }
+        return Ok(None);
+    };
+    if count == 0 {
+        return Err(ProtoError::bad_request(format!(
+            "invalid `make` data: count must be from 1 to {}, got 0",
+            config.max_batch
+        )));
+    }
+    match usize::try_from(count) {
+        Ok(n) if n <= config.max_batch => Ok(Some(n)),
+        _ => Err(ProtoError::new(
+            ErrorCode::TooLarge,
+            format!(
+                "a batch of {count} environments is more than this server allows ({})",
+                config.max_batch
+            ),
+        )),
     }
 }
 

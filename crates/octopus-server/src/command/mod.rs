@@ -17,8 +17,8 @@ mod step;
 use crate::error::{ErrorCode, ProtoError};
 use crate::limits::Config;
 use crate::protocol::{
-    parse_data, Empty, HelloRequest, MakeRequest, ReplyBody, ResetRequest, SetStateRequest,
-    StepRequest,
+    parse_data, BatchResetRequest, BatchStepRequest, Empty, HelloRequest, MakeRequest, ReplyBody,
+    ResetRequest, SetStateRequest, StepRequest,
 };
 use crate::session::SimHandle;
 use serde::Serialize;
@@ -62,6 +62,28 @@ pub enum Command {
     Spec(Empty),
     /// End the session.
     Close(Empty),
+    /// `reset` with one seed per environment of a batch.
+    #[serde(rename = "reset")]
+    BatchReset(BatchResetRequest),
+    /// `step` with one action per environment of a batch.
+    #[serde(rename = "step")]
+    BatchStep(BatchStepRequest),
+}
+
+/// `bad_request` when `data` has both the single and the batch form of a field.
+fn refuse_both(
+    kind: &str,
+    data: &Map<String, Value>,
+    one: &str,
+    many: &str,
+) -> Result<(), ProtoError> {
+    if data.contains_key(one) {
+        return Err(ProtoError::bad_request(format!(
+            "invalid `{kind}` data: give either `{one}` or `{many}` (one per environment \
+             of a batch), not both"
+        )));
+    }
+    Ok(())
 }
 
 /// What a command may use while it runs.
@@ -81,7 +103,18 @@ impl Command {
         Ok(match kind {
             "hello" => Command::Hello(parse_data(kind, data)?),
             "make" => Command::Make(parse_data(kind, data)?),
+            // The batch forms are told apart by their plural field, so a
+            // single-environment request parses (and fails) exactly as it
+            // did before batches existed.
+            "reset" if data.contains_key("seeds") => {
+                refuse_both(kind, &data, "seed", "seeds")?;
+                Command::BatchReset(parse_data(kind, data)?)
+            }
             "reset" => Command::Reset(parse_data(kind, data)?),
+            "step" if data.contains_key("actions") => {
+                refuse_both(kind, &data, "action", "actions")?;
+                Command::BatchStep(parse_data(kind, data)?)
+            }
             "step" => Command::Step(parse_data(kind, data)?),
             "observe" => Command::Observe(parse_data(kind, data)?),
             "get_state" => Command::GetState(parse_data(kind, data)?),
@@ -105,8 +138,8 @@ impl Command {
         match self {
             Command::Hello(_) => "hello",
             Command::Make(_) => "make",
-            Command::Reset(_) => "reset",
-            Command::Step(_) => "step",
+            Command::Reset(_) | Command::BatchReset(_) => "reset",
+            Command::Step(_) | Command::BatchStep(_) => "step",
             Command::Observe(_) => "observe",
             Command::GetState(_) => "get_state",
             Command::SetState(_) => "set_state",
@@ -132,6 +165,8 @@ impl Command {
             Command::SetState(cmd) => cmd.apply(ctx).await,
             Command::Spec(_) => spec::apply(ctx).await,
             Command::Close(_) => Ok(close::apply()),
+            Command::BatchReset(cmd) => cmd.apply(ctx).await,
+            Command::BatchStep(cmd) => cmd.apply(ctx).await,
         }
     }
 }

@@ -5,16 +5,22 @@
 //! ```text
 //! {"id":5,"type":"observe"}
 //! {"id":5,"type":"observe","data":{"observation":[..]}}
+//! {"id":6,"type":"observe","data":{"observations":[[..],[..]]}}   (a batch)
 //! ```
 
 use super::Context;
 use crate::error::ProtoError;
-use crate::protocol::{ObserveReply, ReplyBody};
+use crate::protocol::{BatchObserveReply, ObserveReply, ReplyBody};
 
 /// Reads the observation on the simulation thread (the env lives there).
 pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
     ctx.sim
         .call(|session| {
+            if let Some(batch) = &session.batch {
+                return Ok(ReplyBody::BatchObserve(BatchObserveReply {
+                    observations: batch.observations(),
+                }));
+            }
             let env = session.env()?;
             Ok(ReplyBody::Observe(ObserveReply {
                 observation: env.observation().to_vec(),

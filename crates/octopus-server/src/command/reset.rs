@@ -1,23 +1,34 @@
-//! `reset`: start an episode.
+//! `reset`: start an episode (in a batch: one per environment).
 //!
 //! # Format
 //!
 //! ```text
 //! {"id":3,"type":"reset","data":{"seed":42,"options":{"base_angle":0.1}}}
 //! {"id":3,"type":"reset","data":{"observation":[..],"info":{"seed":42,"episode":0}}}
+//! {"id":4,"type":"reset","data":{"seeds":[7,null,9]}}
+//! {"id":4,"type":"reset","data":{"observations":[[..],[..],[..]],"infos":[{"seed":7,"episode":0},..]}}
 //! ```
 
 use super::Context;
+use crate::batch::Batch;
 use crate::error::ProtoError;
-use crate::protocol::{ReplyBody, ResetReply, ResetRequest};
+use crate::protocol::{BatchResetReply, BatchResetRequest, ReplyBody, ResetReply, ResetRequest};
+use crate::session::Session;
+use octopus_sim::ResetOptions;
 
 impl ResetRequest {
-    /// Resets the environment on the simulation thread.
+    /// Resets the environment on the simulation thread. In a batch, `seed`
+    /// is the base seed: environment `i` gets `seed + i` (Gymnasium's
+    /// vector envs do the same).
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
-                let env = session.env()?;
                 let options = self.options.unwrap_or_default();
+                if let Some(batch) = session.batch.as_mut() {
+                    let seeds = derive_seeds(self.seed.map(|s| s.0), batch.len())?;
+                    return reset_batch(batch, &seeds, &options);
+                }
+                let env = session.env()?;
                 let info = env.reset(self.seed.map(|s| s.0), &options)?;
                 Ok(ReplyBody::Reset(ResetReply {
                     observation: env.observation().to_vec(),
@@ -26,4 +37,59 @@ impl ResetRequest {
             })
             .await
     }
+}
+
+impl BatchResetRequest {
+    /// Resets each environment of the batch with its own seed.
+    pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+        ctx.sim
+            .call(move |session: &mut Session| {
+                let batch = batch_of(session)?;
+                let seeds: Vec<Option<u64>> = self.seeds.iter().map(|s| s.map(|s| s.0)).collect();
+                reset_batch(batch, &seeds, &self.options.unwrap_or_default())
+            })
+            .await
+    }
+}
+
+/// The batch, or why this session has none (a list of seeds needs one).
+fn batch_of(session: &mut Session) -> Result<&mut Batch, ProtoError> {
+    if session.env.is_some() {
+        return Err(ProtoError::bad_request(
+            "`seeds` is for batches and this session has a single environment: send `seed`, \
+             or make with `count`",
+        ));
+    }
+    session.batch.as_mut().ok_or_else(ProtoError::no_env)
+}
+
+/// `seed + i` for environment `i`, or no seeds at all (each environment
+/// keeps the seed in force and starts its next episode).
+fn derive_seeds(base: Option<u64>, count: usize) -> Result<Vec<Option<u64>>, ProtoError> {
+    let Some(base) = base else {
+        return Ok(vec![None; count]);
+    };
+    (0..count as u64)
+        .map(|i| {
+            base.checked_add(i).map(Some).ok_or_else(|| {
+                ProtoError::bad_request(format!(
+                    "invalid `reset` data: seed {base} is too large for a batch of {count}: \
+                     environment i gets seed + i, which must not exceed {}",
+                    u64::MAX
+                ))
+            })
+        })
+        .collect()
+}
+
+fn reset_batch(
+    batch: &mut Batch,
+    seeds: &[Option<u64>],
+    options: &ResetOptions,
+) -> Result<ReplyBody, ProtoError> {
+    let infos = batch.reset(seeds, options)?;
+    Ok(ReplyBody::BatchReset(BatchResetReply {
+        observations: batch.observations(),
+        infos,
+    }))
 }

@@ -5,16 +5,24 @@
 //! ```text
 //! {"id":6,"type":"spec"}
 //! {"id":6,"type":"spec","data":{"spec":{"scene":"food",..}}}
+//! {"id":7,"type":"spec","data":{"spec":{..},"count":8,"autoreset":"next_step"}}   (a batch)
 //! ```
 
 use super::Context;
 use crate::error::ProtoError;
-use crate::protocol::{ReplyBody, SpecReply};
+use crate::protocol::{BatchSpecReply, ReplyBody, SpecReply};
 
 /// Copies the spec off the simulation thread.
 pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
     ctx.sim
         .call(|session| {
+            if let Some(batch) = &session.batch {
+                return Ok(ReplyBody::BatchSpec(BatchSpecReply {
+                    spec: batch.spec().clone(),
+                    count: batch.len(),
+                    autoreset: batch.autoreset(),
+                }));
+            }
             let env = session.env()?;
             Ok(ReplyBody::Spec(SpecReply {
                 spec: env.spec().clone(),
