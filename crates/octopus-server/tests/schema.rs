@@ -7,8 +7,10 @@ mod common;
 use common::{assert_valid, half_action, load_schema, ok_data, TestServer};
 use octopus_server::command::Command;
 use octopus_server::protocol::{
-    Empty, HelloRequest, Id, MakeRequest, ObserveReply, Reply, ReplyBody, Request, ResetReply,
-    ResetRequest, SceneRef, Seed, SetStateRequest, SpecReply, StateReply, StepReply, StepRequest,
+    AutoresetMode, BatchObserveReply, BatchResetReply, BatchResetRequest, BatchSpecReply,
+    BatchStepInfo, BatchStepReply, BatchStepRequest, Empty, HelloRequest, Id, MakeRequest,
+    ObserveReply, Reply, ReplyBody, Request, ResetReply, ResetRequest, SceneRef, Seed,
+    SetStateRequest, SpecReply, StateReply, StepReply, StepRequest,
 };
 use octopus_server::{ErrorCode, ProtoError};
 use octopus_sim::{Env, ResetOptions, Scene};
@@ -78,6 +80,18 @@ fn every_request_type_matches_the_schema() {
         Command::SetState(SetStateRequest { state: e.state() }),
         Command::Spec(Empty {}),
         Command::Close(Empty {}),
+        Command::Make(MakeRequest {
+            count: Some(8),
+            autoreset: Some(AutoresetMode::Disabled),
+            ..Default::default()
+        }),
+        Command::BatchReset(BatchResetRequest {
+            seeds: vec![Some(Seed(1)), None],
+            options: None,
+        }),
+        Command::BatchStep(BatchStepRequest {
+            actions: vec![json!(vec![0.5; n]), json!(vec![0.0; n])],
+        }),
     ];
     for (i, command) in commands.into_iter().enumerate() {
         let name = command.name();
@@ -102,6 +116,11 @@ fn every_request_type_matches_the_schema() {
         json!({"type": "reset", "data": {"seed": -1}}),
         json!({"type": "observe", "data": {"x": 1}}),
         json!({"id": [1], "type": "close"}),
+        json!({"type": "make", "data": {"autoreset": "next_step"}}),
+        json!({"type": "make", "data": {"count": 0}}),
+        json!({"type": "reset", "data": {"seed": 1, "seeds": [1]}}),
+        json!({"type": "step", "data": {"action": [0.5], "actions": [[0.5]]}}),
+        json!({"type": "step", "data": {}}),
     ] {
         assert!(!schema.is_valid(&bad), "schema accepted {bad}");
     }
@@ -143,7 +162,7 @@ fn every_reply_type_matches_the_schema() {
         }),
         ReplyBody::Reset(ResetReply {
             observation: e.observation().to_vec(),
-            info,
+            info: info.clone(),
         }),
         ReplyBody::Step(StepReply {
             observation: e.observation().to_vec(),
@@ -158,7 +177,7 @@ fn every_reply_type_matches_the_schema() {
             reward: f64::NAN,
             terminated: true,
             truncated: false,
-            info: out.info,
+            info: out.info.clone(),
         }),
         ReplyBody::Observe(ObserveReply {
             observation: e.observation().to_vec(),
@@ -166,6 +185,39 @@ fn every_reply_type_matches_the_schema() {
         ReplyBody::GetState(StateReply { state: e.state() }),
         ReplyBody::SetState(Empty {}),
         ReplyBody::Close(Empty {}),
+        ReplyBody::BatchMake(BatchSpecReply {
+            spec: e.spec().clone(),
+            count: 2,
+            autoreset: AutoresetMode::NextStep,
+        }),
+        ReplyBody::BatchSpec(BatchSpecReply {
+            spec: e.spec().clone(),
+            count: 2,
+            autoreset: AutoresetMode::Disabled,
+        }),
+        ReplyBody::BatchReset(BatchResetReply {
+            observations: vec![e.observation().to_vec(); 2],
+            infos: vec![info.clone(); 2],
+        }),
+        ReplyBody::BatchStep(BatchStepReply {
+            observations: vec![e.observation().to_vec(); 2],
+            rewards: vec![out.reward, f64::NAN],
+            terminated: vec![false, true],
+            truncated: vec![false, false],
+            infos: vec![
+                BatchStepInfo {
+                    step: out.info.clone(),
+                    autoreset: None,
+                },
+                BatchStepInfo {
+                    step: out.info.clone(),
+                    autoreset: Some(info),
+                },
+            ],
+        }),
+        ReplyBody::BatchObserve(BatchObserveReply {
+            observations: vec![e.observation().to_vec(); 2],
+        }),
     ];
     for body in bodies {
         for id in [
@@ -194,6 +246,9 @@ fn every_reply_type_matches_the_schema() {
         json!({"error": {"code": "nope", "message": "m"}}),
         json!({"type": "observe", "data": {"observation": [null]}}),
         json!({"type": "close"}),
+        json!({"type": "make", "data": {"spec": {}, "count": 2}}),
+        json!({"type": "step", "data": {"observations": [], "rewards": [], "terminated": [],
+            "truncated": [], "infos": [{"elapsed_steps": 1, "eaten": [], "targets_hit": [], "reason": null}]}}),
     ] {
         assert!(!schema.is_valid(&bad), "schema accepted {bad}");
     }
