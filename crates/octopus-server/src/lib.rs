@@ -17,6 +17,7 @@
 //!   the shared [`sim_pool`].
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
+//! - [`evaluate`]: competition evaluation mode (suite, seeds, results log, scores).
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), octopus_server::Error> {
@@ -30,6 +31,7 @@ pub mod batch;
 pub mod command;
 pub mod connection;
 pub mod error;
+pub mod evaluate;
 pub mod limits;
 pub mod protocol;
 pub mod server;

@@ -119,6 +119,9 @@ pub struct Config {
     /// by all sessions (default: [`default_sim_threads`]). With 1, a batch is
     /// stepped on its session's own thread, one environment after another.
     pub sim_threads: usize,
+    /// Evaluation mode: every session plays this suite instead of serving
+    /// `make`/`reset` (default: none, a normal server).
+    pub evaluation: Option<crate::evaluate::EvaluationMode>,
 }
 
 impl Default for Config {
@@ -133,6 +136,7 @@ impl Default for Config {
             token: None,
             max_batch: DEFAULT_MAX_BATCH,
             sim_threads: default_sim_threads(),
+            evaluation: None,
         }
     }
 }
