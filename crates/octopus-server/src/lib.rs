@@ -24,9 +24,16 @@
 //! ```
 #![deny(missing_docs)]
 
+// Fault injection exists for tests only; an optimised build with it could
+// end up deployed, so refuse to compile one.
+#[cfg(all(feature = "fault-injection", not(debug_assertions)))]
+compile_error!("the `fault-injection` feature is for debug test builds only");
+
 pub mod command;
 pub mod connection;
 pub mod error;
+#[cfg(feature = "fault-injection")]
+pub mod fault;
 pub mod limits;
 pub mod protocol;
 pub mod server;

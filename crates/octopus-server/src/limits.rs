@@ -8,12 +8,41 @@ use std::time::Duration;
 
 use subtle::ConstantTimeEq;
 
+use crate::error::{ErrorCode, ProtoError};
+
 /// Longest request line in bytes, not counting the terminating `\n` (a `\r`
 /// counts). A longer line is a broken frame: `too_large`, then the connection
 /// closes. 1 MiB is far above any sane request (an inline scene of
 /// `DEFAULT_MAX_COMPARTMENTS` compartments fits easily) while bounding the
 /// memory a single client can make the server buffer.
 pub const MAX_LINE_BYTES: usize = 1024 * 1024;
+
+/// Longest string `id` in bytes. An id is echoed in every reply; capping it
+/// keeps a reply (and a log line) from carrying a client-chosen megabyte.
+pub const MAX_ID_BYTES: usize = 256;
+
+/// Longest name in bytes: a scene name in `make` (built-in or the `name` of an
+/// inline scene) and `hello`'s `client`. Names are logged and quoted in
+/// error messages, so they are kept short.
+pub const MAX_NAME_BYTES: usize = 256;
+
+/// Most integrator steps per action a scene may ask for (built-ins use 25).
+/// One `step` request costs this many force evaluations (times the stages
+/// of the integrator), so without a cap a four-byte field could make one
+/// request run for hours.
+pub const MAX_STEPS_PER_ACTION: u32 = 100_000;
+
+/// Deepest nesting of arrays and objects in a request. This is serde_json's
+/// recursion limit (fixed, not configurable): a deeper line is `bad_json`,
+/// refused before it can exhaust the parser's stack.
+pub const MAX_JSON_DEPTH: usize = 128;
+
+/// Stack size of each session's simulation thread. Explicit rather than
+/// std's default (2 MiB, or `RUST_MIN_STACK`), so the address space that
+/// `max_connections` sessions reserve is known: 500 sessions reserve 1 GiB of
+/// virtual memory, of which only the touched pages (tens of KiB each) are
+/// resident. The simulation does not recurse, so this is ample.
+pub const SIM_THREAD_STACK_BYTES: usize = 2 * 1024 * 1024;
 
 /// Default TCP port of `octopus serve`.
 pub const DEFAULT_PORT: u16 = 7350;
@@ -137,4 +166,19 @@ impl Config {
     pub fn idle_timeout_s(&self) -> u64 {
         self.idle_timeout.map_or(0, |d| d.as_secs())
     }
+}
+
+/// Refuses a name longer than [`MAX_NAME_BYTES`] with `too_large`; `what`
+/// says which field it was.
+pub fn check_name(what: &str, name: &str) -> Result<(), ProtoError> {
+    if name.len() > MAX_NAME_BYTES {
+        return Err(ProtoError::new(
+            ErrorCode::TooLarge,
+            format!(
+                "{what} is {} bytes long, at most {MAX_NAME_BYTES} are allowed",
+                name.len()
+            ),
+        ));
+    }
+    Ok(())
 }

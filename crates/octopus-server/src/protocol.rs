@@ -8,6 +8,7 @@
 
 use crate::command::Command;
 use crate::error::{ErrorCode, ProtoError};
+use crate::limits::MAX_ID_BYTES;
 use octopus_sim::{EnvSpec, EnvState, ResetInfo, ResetOptions, StepInfo};
 use serde::{Deserialize, Serialize, Serializer};
 use serde_json::{Map, Value};
@@ -115,6 +116,18 @@ impl Request {
         let id = match obj.remove("id") {
             None => None,
             Some(v) => match Id::new(v) {
+                Some(Id(Value::String(s))) if s.len() > MAX_ID_BYTES => {
+                    return Err(fail(
+                        None,
+                        ProtoError::new(
+                            ErrorCode::TooLarge,
+                            format!(
+                                "`id` is a string of {} bytes, at most {MAX_ID_BYTES} are allowed",
+                                s.len()
+                            ),
+                        ),
+                    ))
+                }
                 Some(id) => Some(id),
                 None => {
                     return Err(fail(

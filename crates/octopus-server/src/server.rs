@@ -10,10 +10,12 @@ use crate::connection::{Connection, FrameError};
 use crate::error::{Error, ErrorCode, ProtoError};
 use crate::limits::{Config, MAX_ACCEPT_BACKOFF, MAX_LINE_BYTES, UNSOLICITED_WRITE_TIMEOUT};
 use crate::protocol::{Reply, Request};
-use crate::session::SimHandle;
+use crate::session::{panic_message, SimHandle};
+use futures_util::FutureExt;
 use crate::shutdown::Shutdown;
 use std::future::Future;
 use std::net::SocketAddr;
+use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::{TcpListener, TcpStream};
@@ -116,11 +118,25 @@ impl Listener {
                 _permit: permit,
                 authenticated: self.config.token.is_none(),
             };
+            // The handler runs in a task of its own so that a panic outside
+            // any command (which `Handler::execute` cannot catch) ends only
+            // that task: tokio catches it, the handler's permit and shutdown
+            // guard are dropped during unwinding, and this watcher logs it.
+            let session = tokio::spawn(handler.run().instrument(span.clone()));
             tokio::spawn(
                 async move {
-                    info!("connected");
-                    if let Err(e) = handler.run().await {
-                        debug!(cause = %e, "connection error");
+                    match session.await {
+                        Ok(Ok(())) => {}
+                        Ok(Err(e)) => debug!(cause = %e, "connection error"),
+                        Err(e) if e.is_panic() => {
+                            let payload = e.into_panic();
+                            error!(
+                                session = session_id,
+                                panic = panic_message(payload.as_ref()),
+                                "connection task panicked; connection dropped"
+                            );
+                        }
+                        Err(e) => debug!(cause = %e, "connection task cancelled"),
                     }
                     info!("disconnected");
                 }
@@ -189,6 +205,7 @@ struct Handler {
 
 impl Handler {
     async fn run(mut self) -> Result<(), Error> {
+        info!("connected");
         let sim = match SimHandle::spawn(self.session_id, self.config.clone()) {
             Ok(sim) => sim,
             Err(e) => {
@@ -261,7 +278,11 @@ impl Handler {
                     (Reply::error(e.id, e.error), false)
                 }
                 Ok(Request { id, command }) => match self.authorize(&command) {
-                    Ok(()) => self.execute(id, command, &sim).await,
+                    Ok(()) => {
+                        #[cfg(feature = "fault-injection")]
+                        crate::fault::in_task(&command);
+                        self.execute(id, command, &sim).await
+                    }
                     Err(e) => {
                         warn!(command = command.name(), "unauthorized request");
                         (Reply::error(id, e), false)
@@ -313,20 +334,52 @@ impl Handler {
         sim: &SimHandle,
     ) -> (Reply, bool) {
         let name = command.name();
-        let close = command.closes_connection();
+        let mut close = command.closes_connection();
         let ctx = Context {
             session_id: self.session_id,
             config: &self.config,
             sim,
         };
         let started = Instant::now();
-        let reply = match command.apply(&ctx).await {
-            Ok(body) => Reply::ok(id, body),
-            Err(e) => {
+        // A panic while the command runs on this task is contained like one
+        // on the simulation thread: this session gets `internal` and is
+        // closed, every other session carries on. (Nothing the command
+        // borrows outlives the request, hence AssertUnwindSafe.)
+        let applied = AssertUnwindSafe(async {
+            #[cfg(feature = "fault-injection")]
+            crate::fault::in_command(&command);
+            command.apply(&ctx).await
+        })
+        .catch_unwind()
+        .await;
+        let reply = match applied {
+            Ok(Ok(body)) => Reply::ok(id, body),
+            Ok(Err(e)) => {
                 debug!(command = name, code = %e.code, message = %e.message, "command failed");
                 Reply::error(id, e)
             }
+            Err(payload) => {
+                error!(
+                    session = self.session_id,
+                    command = name,
+                    panic = panic_message(payload.as_ref()),
+                    "command panicked; closing the session"
+                );
+                close = true;
+                Reply::error(
+                    id,
+                    ProtoError::internal(
+                        "the server failed while handling this request (a bug, logged); \
+                         the session is closed: reconnect and send make",
+                    ),
+                )
+            }
         };
+        // After a simulation panic the session's thread is gone: close
+        // rather than answer every later request with `internal`.
+        if sim.has_failed() {
+            close = true;
+        }
         debug!(command = name, elapsed = ?started.elapsed(), "request done");
         (reply, close)
     }

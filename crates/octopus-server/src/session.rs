@@ -9,9 +9,10 @@
 //! slow scene in one session never delays the others.
 
 use crate::error::ProtoError;
-use crate::limits::Config;
+use crate::limits::{Config, SIM_THREAD_STACK_BYTES};
 use octopus_sim::Env;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use tokio::sync::{mpsc, oneshot};
 
@@ -46,6 +47,8 @@ type Job = Box<dyn FnOnce(&mut Session) + Send>;
 #[derive(Debug)]
 pub struct SimHandle {
     jobs: mpsc::Sender<Job>,
+    /// Set by the thread when a job panicked; the thread has then stopped.
+    failed: Arc<AtomicBool>,
 }
 
 impl SimHandle {
@@ -53,9 +56,12 @@ impl SimHandle {
     pub fn spawn(id: u64, config: Arc<Config>) -> std::io::Result<SimHandle> {
         // Capacity 1: a connection runs one request at a time anyway.
         let (jobs, mut rx) = mpsc::channel::<Job>(1);
+        let failed = Arc::new(AtomicBool::new(false));
+        let failed_flag = failed.clone();
         let span = tracing::Span::current();
         std::thread::Builder::new()
             .name(format!("octopus-session-{id}"))
+            .stack_size(SIM_THREAD_STACK_BYTES)
             .spawn(move || {
                 let _entered = span.enter();
                 let mut session = Session {
@@ -66,18 +72,31 @@ impl SimHandle {
                 };
                 while let Some(job) = rx.blocking_recv() {
                     // A panic in the simulation is a bug, not client input we
-                    // can refuse up front. Contain it: the oneshot sender is
-                    // dropped during unwinding, so the handler answers
-                    // `internal`. The env may be half-updated, so drop it.
-                    if catch_unwind(AssertUnwindSafe(|| job(&mut session))).is_err() {
-                        tracing::error!("simulation panicked; environment discarded");
-                        session.env = None;
-                        session.clamp_actions = false;
+                    // can refuse up front. Contain it to this session: the
+                    // oneshot sender is dropped during unwinding, so the
+                    // handler answers `internal`, sees `failed` and closes
+                    // the connection. The env may be half-updated, and
+                    // nothing else this thread owns can be trusted either,
+                    // so the thread stops here.
+                    if let Err(payload) = catch_unwind(AssertUnwindSafe(|| job(&mut session))) {
+                        tracing::error!(
+                            session = id,
+                            panic = panic_message(payload.as_ref()),
+                            "simulation panicked; closing the session"
+                        );
+                        failed_flag.store(true, Ordering::SeqCst);
+                        break;
                     }
                 }
                 tracing::trace!("simulation thread stopped");
             })?;
-        Ok(SimHandle { jobs })
+        Ok(SimHandle { jobs, failed })
+    }
+
+    /// True once a job has panicked: the thread has stopped and the session
+    /// must be closed.
+    pub fn has_failed(&self) -> bool {
+        self.failed.load(Ordering::SeqCst)
     }
 
     /// Runs `f` on the simulation thread and returns its result.
@@ -97,9 +116,20 @@ impl SimHandle {
         match rx.await {
             Ok(result) => result,
             Err(_) => Err(ProtoError::internal(
-                "the simulation failed while handling this request (a bug); \
-                 the environment was discarded: send make",
+                "the simulation failed while handling this request (a server bug, \
+                 logged); the session is closed: reconnect and send make",
             )),
         }
+    }
+}
+
+/// The text of a panic payload (`panic!` with a literal or a format string).
+pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        s
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s
+    } else {
+        "(non-string panic payload)"
     }
 }

@@ -28,6 +28,7 @@ impl HelloRequest {
                 ),
             ));
         }
+        crate::limits::check_name("`client`", self.client.as_deref().unwrap_or(""))?;
         tracing::info!(client = self.client.as_deref().unwrap_or(""), "hello");
         let config = ctx.config;
         Ok(ReplyBody::Hello(HelloReply {

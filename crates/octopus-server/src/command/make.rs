@@ -9,7 +9,7 @@
 
 use super::Context;
 use crate::error::{ErrorCode, ProtoError};
-use crate::limits::Config;
+use crate::limits::{Config, MAX_STEPS_PER_ACTION};
 use crate::protocol::{MakeRequest, ReplyBody, SceneRef, SpecReply};
 use octopus_sim::{Env, Scene, BUILTIN_SCENES};
 use serde_json::Value;
@@ -72,6 +72,9 @@ fn build_scene(
 /// `arm-N` (an arm of N compartments with a target task); N is checked
 /// against the limit before anything is built.
 fn builtin(name: &str, config: &Config) -> Result<Scene, ProtoError> {
+    #[cfg(feature = "fault-injection")]
+    crate::fault::in_simulation(name);
+    crate::limits::check_name("the scene name", name)?;
     let known = format!("{}, arm-N (N compartments)", BUILTIN_SCENES.join(", "));
     if name.contains(['/', '\\', '\0']) || name.contains("..") {
         return Err(ProtoError::new(
@@ -109,6 +112,7 @@ fn builtin(name: &str, config: &Config) -> Result<Scene, ProtoError> {
 /// Refuses scenes over the configured sizes before `Env::new` allocates
 /// for them.
 fn check_limits(scene: &Scene, config: &Config) -> Result<(), ProtoError> {
+    crate::limits::check_name("the scene name", &scene.name)?;
     let checks = [
         (
             "compartments",
@@ -117,6 +121,11 @@ fn check_limits(scene: &Scene, config: &Config) -> Result<(), ProtoError> {
         ),
         ("food items", scene.food_count(), config.max_food),
         ("targets", scene.target_count(), config.max_targets),
+        (
+            "integrator steps per action",
+            scene.integrator.steps_per_action as usize,
+            MAX_STEPS_PER_ACTION as usize,
+        ),
     ];
     for (what, count, max) in checks {
         if count > max {
