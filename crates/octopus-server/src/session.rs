@@ -71,20 +71,10 @@ impl SimHandle {
                     clamp_actions: false,
                 };
                 while let Some(job) = rx.blocking_recv() {
-                    // A panic in the simulation is a bug, not client input we
-                    // can refuse up front. Contain it to this session: the
-                    // oneshot sender is dropped during unwinding, so the
-                    // handler answers `internal`, sees `failed` and closes
-                    // the connection. The env may be half-updated, and
-                    // nothing else this thread owns can be trusted either,
-                    // so the thread stops here.
-                    if let Err(payload) = catch_unwind(AssertUnwindSafe(|| job(&mut session))) {
-                        tracing::error!(
-                            session = id,
-                            panic = panic_message(payload.as_ref()),
-                            "simulation panicked; closing the session"
-                        );
-                        failed_flag.store(true, Ordering::SeqCst);
+                    job(&mut session);
+                    // After a contained panic (see `call`) nothing this
+                    // thread owns can be trusted: stop, dropping the env.
+                    if failed_flag.load(Ordering::SeqCst) {
                         break;
                     }
                 }
@@ -106,25 +96,44 @@ impl SimHandle {
         F: FnOnce(&mut Session) -> Result<R, ProtoError> + Send + 'static,
     {
         let (tx, rx) = oneshot::channel();
+        let failed = self.failed.clone();
         let job: Job = Box::new(move |session| {
+            // A panic in the simulation is a bug, not client input we can
+            // refuse up front. Contain it to this session: mark the handle
+            // failed *before* answering, so the handler that reads the
+            // answer already sees that it must close the connection.
+            let result = match catch_unwind(AssertUnwindSafe(|| f(session))) {
+                Ok(result) => result,
+                Err(payload) => {
+                    tracing::error!(
+                        session = session.id,
+                        panic = panic_message(payload.as_ref()),
+                        "simulation panicked; closing the session"
+                    );
+                    failed.store(true, Ordering::SeqCst);
+                    Err(ProtoError::internal(
+                        "the simulation failed while handling this request (a server bug, \
+                         logged); the session is closed: reconnect and send make",
+                    ))
+                }
+            };
             // The receiver is gone only if the handler itself went away.
-            let _ = tx.send(f(session));
+            let _ = tx.send(result);
         });
         if self.jobs.send(job).await.is_err() {
             return Err(ProtoError::internal("the simulation thread has stopped"));
         }
-        match rx.await {
-            Ok(result) => result,
-            Err(_) => Err(ProtoError::internal(
-                "the simulation failed while handling this request (a server bug, \
-                 logged); the session is closed: reconnect and send make",
-            )),
-        }
+        rx.await.unwrap_or_else(|_| {
+            Err(ProtoError::internal(
+                "the simulation thread stopped while handling this request",
+            ))
+        })
     }
 }
 
-/// The text of a panic payload (`panic!` with a literal or a format string).
-pub(crate) fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
+/// The text of a panic payload (`panic!` with a literal or a format string),
+/// for the log line that reports a contained panic.
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
     if let Some(s) = payload.downcast_ref::<&str>() {
         s
     } else if let Some(s) = payload.downcast_ref::<String>() {

@@ -19,6 +19,20 @@ use std::sync::{Arc, Mutex, OnceLock};
 fn log() -> Arc<Mutex<Vec<u8>>> {
     static LOG: OnceLock<Arc<Mutex<Vec<u8>>>> = OnceLock::new();
     LOG.get_or_init(|| {
+        // The planted panics are expected: print their message only. With
+        // RUST_BACKTRACE set, symbolising a debug build's backtrace inside
+        // the hook (before unwinding reaches our catch) can take longer than
+        // a reply timeout on a busy machine.
+        let default_hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(move |info| {
+            let planted = octopus_server::session::panic_message(info.payload())
+                .starts_with("fault injection");
+            if planted {
+                eprintln!("planted panic: {info}");
+            } else {
+                default_hook(info);
+            }
+        }));
         let buf = Arc::new(Mutex::new(Vec::new()));
         let sink = buf.clone();
         tracing_subscriber::fmt()
@@ -89,9 +103,26 @@ async fn steps(c: &mut Client, action: &Value, n: usize) -> Vec<Value> {
 
 /// The trajectory of a session that nothing disturbed.
 async fn reference(server: &TestServer, seed: u64, n: usize) -> Vec<Value> {
-    let mut c = server.connect().await;
+    let mut c = connect_when_free(server).await;
     let action = start_episode(&mut c, seed).await;
     steps(&mut c, &action, n).await
+}
+
+/// A served session; retries while the server still answers `busy` (a
+/// closed session frees its slot once its handler has finished lingering).
+async fn connect_when_free(server: &TestServer) -> Client {
+    for _ in 0..250 {
+        let mut c = server.connect().await;
+        let r = c
+            .request(json!({"type": "hello", "data": {"protocol": 1}}))
+            .await;
+        if r.get("error").is_none() {
+            return c;
+        }
+        err_code(&r, "busy");
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+    panic!("no connection slot became free in 5 s");
 }
 
 /// One session steps before and after another one's panic, and must get
@@ -139,10 +170,9 @@ async fn contained(trigger: &str, logged: &str) {
 
     // The victim's connection slot is free again: with the limit of 3, two
     // more sessions fit next to `other`.
-    let mut a = server.connect().await;
-    let mut b = server.connect().await;
-    session_id(&mut a).await;
-    session_id(&mut b).await;
+    drop(victim);
+    let a = connect_when_free(&server).await;
+    let b = connect_when_free(&server).await;
     drop((a, b, other));
     server.shutdown().await;
 }
@@ -175,7 +205,7 @@ async fn a_panic_in_a_connection_task_spares_the_listener_and_frees_the_slot() {
     for _ in 0..3 {
         // Three times over a limit of two: a leaked slot would make the
         // next connection `busy`.
-        let mut victim = server.connect().await;
+        let mut victim = connect_when_free(&server).await;
         let victim_id = session_id(&mut victim).await;
         victim
             .send(&json!({"type": "make", "data": {"scene": PANIC_IN_TASK}}))
@@ -196,9 +226,7 @@ async fn a_panic_in_a_connection_task_spares_the_listener_and_frees_the_slot() {
     }
 
     seen.extend(steps(&mut other, &action, 2).await);
-    let mut fresh = server.connect().await;
-    session_id(&mut fresh).await;
-    drop(fresh);
+    drop(connect_when_free(&server).await);
     assert_eq!(seen, reference(&server, 5, 4).await);
     drop(other);
     server.shutdown().await;
