@@ -10,9 +10,10 @@
 
 use crate::batch::Batch;
 use crate::error::ProtoError;
-use crate::limits::Config;
+use crate::limits::{Config, SIM_THREAD_STACK_BYTES};
 use octopus_sim::Env;
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use tokio::sync::{mpsc, oneshot};
 
@@ -54,6 +55,8 @@ type Job = Box<dyn FnOnce(&mut Session) + Send>;
 #[derive(Debug)]
 pub struct SimHandle {
     jobs: mpsc::Sender<Job>,
+    /// Set by the thread when a job panicked; the thread has then stopped.
+    failed: Arc<AtomicBool>,
 }
 
 impl SimHandle {
@@ -61,9 +64,12 @@ impl SimHandle {
     pub fn spawn(id: u64, config: Arc<Config>) -> std::io::Result<SimHandle> {
         // Capacity 1: a connection runs one request at a time anyway.
         let (jobs, mut rx) = mpsc::channel::<Job>(1);
+        let failed = Arc::new(AtomicBool::new(false));
+        let failed_flag = failed.clone();
         let span = tracing::Span::current();
         std::thread::Builder::new()
             .name(format!("octopus-session-{id}"))
+            .stack_size(SIM_THREAD_STACK_BYTES)
             .spawn(move || {
                 let _entered = span.enter();
                 let mut session = Session {
@@ -74,20 +80,22 @@ impl SimHandle {
                     batch: None,
                 };
                 while let Some(job) = rx.blocking_recv() {
-                    // A panic in the simulation is a bug, not client input we
-                    // can refuse up front. Contain it: the oneshot sender is
-                    // dropped during unwinding, so the handler answers
-                    // `internal`. The env may be half-updated, so drop it.
-                    if catch_unwind(AssertUnwindSafe(|| job(&mut session))).is_err() {
-                        tracing::error!("simulation panicked; environment discarded");
-                        session.env = None;
-                        session.clamp_actions = false;
-                        session.batch = None;
+                    job(&mut session);
+                    // After a contained panic (see `call`) nothing this
+                    // thread owns can be trusted: stop, dropping the env.
+                    if failed_flag.load(Ordering::SeqCst) {
+                        break;
                     }
                 }
                 tracing::trace!("simulation thread stopped");
             })?;
-        Ok(SimHandle { jobs })
+        Ok(SimHandle { jobs, failed })
+    }
+
+    /// True once a job has panicked: the thread has stopped and the session
+    /// must be closed.
+    pub fn has_failed(&self) -> bool {
+        self.failed.load(Ordering::SeqCst)
     }
 
     /// Runs `f` on the simulation thread and returns its result.
@@ -97,19 +105,49 @@ impl SimHandle {
         F: FnOnce(&mut Session) -> Result<R, ProtoError> + Send + 'static,
     {
         let (tx, rx) = oneshot::channel();
+        let failed = self.failed.clone();
         let job: Job = Box::new(move |session| {
+            // A panic in the simulation is a bug, not client input we can
+            // refuse up front. Contain it to this session: mark the handle
+            // failed *before* answering, so the handler that reads the
+            // answer already sees that it must close the connection.
+            let result = match catch_unwind(AssertUnwindSafe(|| f(session))) {
+                Ok(result) => result,
+                Err(payload) => {
+                    tracing::error!(
+                        session = session.id,
+                        panic = panic_message(payload.as_ref()),
+                        "simulation panicked; closing the session"
+                    );
+                    failed.store(true, Ordering::SeqCst);
+                    Err(ProtoError::internal(
+                        "the simulation failed while handling this request (a server bug, \
+                         logged); the session is closed: reconnect and send make",
+                    ))
+                }
+            };
             // The receiver is gone only if the handler itself went away.
-            let _ = tx.send(f(session));
+            let _ = tx.send(result);
         });
         if self.jobs.send(job).await.is_err() {
             return Err(ProtoError::internal("the simulation thread has stopped"));
         }
-        match rx.await {
-            Ok(result) => result,
-            Err(_) => Err(ProtoError::internal(
-                "the simulation failed while handling this request (a bug); \
-                 the environment was discarded: send make",
-            )),
-        }
+        rx.await.unwrap_or_else(|_| {
+            Err(ProtoError::internal(
+                "the simulation thread stopped while handling this request",
+            ))
+        })
+    }
+}
+
+/// The text of a panic payload (`panic!` with a literal or a format string),
+/// for the log line that reports a contained panic.
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
+    if let Some(s) = payload.downcast_ref::<&str>() {
+        s
+    } else if let Some(s) = payload.downcast_ref::<String>() {
+        s
+    } else {
+        "(non-string panic payload)"
     }
 }
