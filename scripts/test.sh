@@ -16,6 +16,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test (workspace)"
 cargo test --workspace
 
+step "panic containment (test-only fault-injection feature, debug build)"
+cargo test -p octopus-server --features fault-injection --test panic
+
 step "release-mode determinism and legacy agreement"
 cargo test --release -p octopus-sim --test env --test legacy_agreement
 

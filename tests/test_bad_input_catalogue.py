@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
 import socket
 import threading
@@ -565,3 +566,28 @@ def test_closing_cases_are_marked_in_the_document() -> None:
     for c in CASES:
         row = next(r for r in text.splitlines() if r.startswith(f"| `{c.id}`"))
         assert ("closes" in row) == c.closes, row
+
+
+# --------------------------------------------------------------------------- paths
+
+
+def test_no_request_reads_a_client_chosen_path(server: Server) -> None:
+    """Scene names are looked up among the built-ins only: the path of a real scene file, in
+    any spelling, is an unknown scene, and a path as the `name` of an inline scene is only a
+    label. The server holds no regular file open afterwards (only sockets, pipes, /dev/null)."""
+    food_toml = REPO / "crates" / "octopus-sim" / "scenes" / "food.toml"
+    assert food_toml.is_file()
+    with server.raw() as conn:
+        for name in [str(food_toml), "food.toml", "scenes/food.toml", "file://" + str(food_toml), "~/food", "$HOME"]:
+            err(conn.request({"id": "p", "type": "make", "data": {"scene": name}}), "unknown_scene")
+        scene = mini_target_scene(name="/etc/passwd")
+        spec = ok(conn.request({"type": "make", "data": {"scene": scene}}), "make")["spec"]
+        assert spec["scene"] == "/etc/passwd" and spec["action_space"]["shape"] == [9]
+        ok(conn.request({"type": "reset", "data": {"seed": 1}}), "reset")
+        step(conn, 9)
+        fds = Path(f"/proc/{server.proc.pid}/fd")
+        if fds.is_dir():
+            # 0-2 are the stdio the harness gave it (its log is a deleted temporary file).
+            targets = [os.readlink(p) for p in fds.iterdir() if int(p.name) > 2]
+            files = [t for t in targets if t.startswith("/") and not t.startswith("/dev/")]
+            assert files == [], f"the server holds files open: {files}"

@@ -49,7 +49,10 @@ struct LogWriter(Arc<Mutex<Vec<u8>>>);
 
 impl Write for LogWriter {
     fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
-        self.0.lock().unwrap_or_else(|e| e.into_inner()).extend_from_slice(b);
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .extend_from_slice(b);
         Ok(b.len())
     }
     fn flush(&mut self) -> std::io::Result<()> {
@@ -72,7 +75,9 @@ async fn session_id(c: &mut Client) -> u64 {
     let r = c
         .request(json!({"type": "hello", "data": {"protocol": 1}}))
         .await;
-    ok_data(&r, "hello")["session"].as_u64().expect("session id")
+    ok_data(&r, "hello")["session"]
+        .as_u64()
+        .expect("session id")
 }
 
 /// make `target`, reset with `seed`; returns the action to step with.
@@ -164,7 +169,9 @@ async fn contained(trigger: &str, logged: &str) {
     let lines = log_lines_with(logged);
     let tag = format!("session={victim_id}");
     assert!(
-        lines.iter().any(|l| l.contains(&tag) && l.contains("fault injection")),
+        lines
+            .iter()
+            .any(|l| l.contains(&tag) && l.contains("fault injection")),
         "no {logged:?} log line with {tag}: {lines:#?}"
     );
 
