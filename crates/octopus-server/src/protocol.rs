@@ -556,6 +556,17 @@ mod tests {
     }
 
     #[test]
+    fn string_ids_are_capped() {
+        let at = "i".repeat(MAX_ID_BYTES);
+        let ok = Request::parse(&format!(r#"{{"id":"{at}","type":"observe"}}"#));
+        assert_eq!(ok.map(|r| r.id), Ok(Id::new(Value::from(at))));
+        let over = "i".repeat(MAX_ID_BYTES + 1);
+        let e = parse_err(&format!(r#"{{"id":"{over}","type":"observe"}}"#));
+        assert_eq!(e.error.code, ErrorCode::TooLarge);
+        assert_eq!(e.id, None, "an id over the cap is not echoed");
+    }
+
+    #[test]
     fn seeds_are_checked() {
         for bad in ["-1", "1.5", "1.0", "1e3", "18446744073709551616", "\"7\""] {
             let e = parse_err(&format!(r#"{{"type":"reset","data":{{"seed":{bad}}}}}"#));
