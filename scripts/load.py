@@ -193,10 +193,16 @@ async def run_steps(binary: str, clients: int, duration: float, scene: str, tol_
         stop_at[0] = t0 + duration
         ready.set()
         samples: List[Tuple[float, float, int]] = []
-        while time.monotonic() < stop_at[0] and any(not t.done() for t in tasks):
-            await asyncio.sleep(min(1.0, max(0.0, stop_at[0] - time.monotonic())))
+        # Sample once a second, the last one half a second before the end, while every
+        # client is still stepping.
+        while any(not t.done() for t in tasks):
+            left = stop_at[0] - time.monotonic()
+            if left < 0.5:
+                break
+            await asyncio.sleep(min(1.0, left - 0.5))
             rss, threads = srv.status()
             samples.append((time.monotonic() - t0, rss, threads))
+        await asyncio.sleep(max(0.0, stop_at[0] - time.monotonic()))
         elapsed = time.monotonic() - t0
         # "end" is the last sample under load; "after" once every client has closed.
         end_rss, end_threads = (samples[-1][1], samples[-1][2]) if samples else srv.status()
