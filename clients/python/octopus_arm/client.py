@@ -69,6 +69,10 @@ MAX_REQUEST_LINE_BYTES = 1_048_576
 #: ``id`` (framing errors and unsolicited errors, protocol section 5).
 CLOSING_CODES = frozenset({"bad_frame", "too_large", "busy", "timeout", "shutting_down"})
 
+#: Error codes after which the server closes the connection even when they answer a request
+#: (PROTOCOL.md section 5): ``internal`` means a contained bug, and the session is gone.
+ALWAYS_CLOSING_CODES = frozenset({"internal"})
+
 CLIENT_NAME = "octopus_arm-python/0.1.0"
 
 Observation = List[float]
@@ -360,8 +364,9 @@ class Client:
                     self._abort()
                     raise ProtocolError(f"malformed error object: {err!r}")
                 code = err["code"]
-                if reply_id is None and code in CLOSING_CODES:
-                    # A framing or unsolicited error: the server closes the connection.
+                if (reply_id is None and code in CLOSING_CODES) or code in ALWAYS_CLOSING_CODES:
+                    # A framing or unsolicited error, or a contained server bug: the
+                    # server closes the connection after this line.
                     self._abort()
                 raise OctopusError(code, str(err.get("message", "")), reply_id, reply)
             if reply.get("id") != rid:

@@ -228,6 +228,20 @@ def test_closing_error_without_id_closes_the_client(code):
             c.observe()
 
 
+def test_internal_error_with_id_closes_the_client():
+    # The server closes a session after a contained panic (PROTOCOL.md section 5), so the
+    # client must not offer a connection that is already gone.
+    with FakeServer(canned(error_reply("internal", "a bug"))) as srv:
+        c = Client(srv.host, srv.port, timeout=5)
+        with pytest.raises(OctopusError) as info:
+            c.observe()
+        assert info.value.code == "internal"
+        assert info.value.request_id == 1
+        assert not c.connected
+        with pytest.raises(ClientConnectionError):
+            c.observe()
+
+
 def test_recoverable_too_large_with_id_keeps_connection():
     with FakeServer(canned(error_reply("too_large", "1001 compartments"), echo_ok({"spec": {}}))) as srv:
         with Client(srv.host, srv.port, timeout=5) as c:
