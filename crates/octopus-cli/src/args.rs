@@ -1,9 +1,11 @@
 //! Command-line arguments of `octopus` (clap derive).
 
 use clap::{Args, Parser, Subcommand};
+use octopus_server::legacy::LegacyConfig;
 use octopus_server::limits::{
-    AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_COMPARTMENTS,
-    DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS, DEFAULT_PORT, TOKEN_ENV,
+    AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LEGACY_SCENE,
+    DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS,
+    DEFAULT_PORT, TOKEN_ENV,
 };
 use octopus_server::Config;
 use std::net::IpAddr;
@@ -100,6 +102,21 @@ pub struct ServeArgs {
     /// Required to bind an address other than loopback.
     #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
     pub token: Option<String>,
+
+    /// Also serve the 2006 text protocol (GET_TASK, START, STEP, START_LOG) on
+    /// this port of the same address; 0 picks a free port. Its address is the
+    /// second line of stdout: `legacy listening on ADDR`.
+    #[arg(long)]
+    pub legacy_port: Option<u16>,
+
+    /// Built-in scene of every legacy connection.
+    #[arg(long, default_value = DEFAULT_LEGACY_SCENE, requires = "legacy_port")]
+    pub legacy_scene: String,
+
+    /// Seed of each legacy connection's first episode (later STARTs draw the
+    /// next episodes of it).
+    #[arg(long, default_value_t = 0, requires = "legacy_port")]
+    pub legacy_seed: u64,
 }
 
 impl ServeArgs {
@@ -121,6 +138,17 @@ impl ServeArgs {
             max_food: self.max_food,
             max_targets: self.max_targets,
             token,
+        })
+    }
+
+    /// The legacy listener's settings, when `--legacy-port` is given.
+    pub fn legacy(&self) -> Option<(u16, LegacyConfig)> {
+        self.legacy_port.map(|port| {
+            let config = LegacyConfig {
+                scene: self.legacy_scene.clone(),
+                seed: self.legacy_seed,
+            };
+            (port, config)
         })
     }
 }

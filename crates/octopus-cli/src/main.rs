@@ -89,6 +89,12 @@ fn serve(args: ServeArgs) -> ExitCode {
         eprintln!("octopus: {e}");
         return ExitCode::from(2);
     }
+    if let Some((_, legacy)) = args.legacy() {
+        if let Err(e) = legacy.validate(&config) {
+            eprintln!("octopus: {e}");
+            return ExitCode::from(2);
+        }
+    }
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(rt) => rt,
         Err(e) => {
@@ -120,14 +126,27 @@ async fn serve_async(args: &ServeArgs, config: octopus_server::Config) -> anyhow
         .await
         .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))?;
     let addr = listener.local_addr()?;
+    let mut options = octopus_server::server::ServeOptions::default();
+    if let Some((port, legacy)) = args.legacy() {
+        let listener = tokio::net::TcpListener::bind((args.bind.as_str(), port))
+            .await
+            .with_context(|| format!("cannot listen on {}:{port} (legacy)", args.bind))?;
+        options.legacy = Some(octopus_server::legacy::LegacyListener {
+            listener,
+            config: legacy,
+        });
+    }
     // Scripts and tests read the port from this line (`--port 0`), so it
-    // comes first and is flushed at once.
+    // comes first and is flushed at once; the legacy address comes second.
     {
         let mut out = std::io::stdout().lock();
         writeln!(out, "listening on {addr}")?;
+        if let Some(legacy) = &options.legacy {
+            writeln!(out, "legacy listening on {}", legacy.listener.local_addr()?)?;
+        }
         out.flush()?;
     }
-    octopus_server::server::run(listener, config, shutdown).await?;
+    octopus_server::server::run_with(listener, config, shutdown, options).await?;
     Ok(())
 }
 

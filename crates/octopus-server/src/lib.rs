@@ -27,6 +27,7 @@
 pub mod command;
 pub mod connection;
 pub mod error;
+pub mod legacy;
 pub mod limits;
 pub mod protocol;
 pub mod server;

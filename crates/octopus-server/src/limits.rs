@@ -138,3 +138,16 @@ impl Config {
         self.idle_timeout.map_or(0, |d| d.as_secs())
     }
 }
+
+/// Largest `n` a legacy `STEP` may announce, as in 2006 (where a bigger one
+/// left the client hanging; here it closes the connection).
+pub const LEGACY_MAX_VALUES: usize = 10_000;
+
+/// Longest line of the legacy text protocol in bytes. Its lines are a
+/// command, a count, one number or an agent's label: 4 KiB is far above any
+/// of them and bounds what a client can make the server buffer.
+pub const LEGACY_MAX_LINE_BYTES: usize = 4096;
+
+/// Built-in scene of every legacy connection unless `--legacy-scene` says
+/// otherwise: the 2006 food task under the legacy model.
+pub const DEFAULT_LEGACY_SCENE: &str = "legacy-food";

@@ -30,7 +30,28 @@ pub async fn run(
     config: Config,
     shutdown: impl Future,
 ) -> Result<(), Error> {
+    run_with(listener, config, shutdown, ServeOptions::default()).await
+}
+
+/// Listeners served besides the protocol v1 one.
+#[derive(Debug, Default)]
+pub struct ServeOptions {
+    /// The 2006 text protocol (`--legacy-port`), sharing the connection
+    /// limit, idle timeout and shutdown of protocol v1.
+    pub legacy: Option<crate::legacy::LegacyListener>,
+}
+
+/// [`run`] with the listeners of `options` as well.
+pub async fn run_with(
+    listener: TcpListener,
+    config: Config,
+    shutdown: impl Future,
+    options: ServeOptions,
+) -> Result<(), Error> {
     config.validate().map_err(Error::Config)?;
+    if let Some(legacy) = &options.legacy {
+        legacy.config.validate(&config).map_err(Error::Config)?;
+    }
     let (notify_shutdown, _) = broadcast::channel(1);
     let (shutdown_complete_tx, mut shutdown_complete_rx) = mpsc::channel(1);
 
@@ -43,8 +64,25 @@ pub async fn run(
         next_session: 1,
     };
 
+    // The legacy loop lives inside this select, so it (and its clones of the
+    // shutdown channels) is dropped with the main loop at shutdown.
+    let legacy = options.legacy.map(|l| {
+        l.run(crate::legacy::Shared {
+            config: server.config.clone(),
+            limit_connections: server.limit_connections.clone(),
+            notify_shutdown: server.notify_shutdown.clone(),
+            shutdown_complete_tx: server.shutdown_complete_tx.clone(),
+        })
+    });
+    let legacy = async move {
+        match legacy {
+            Some(run) => run.await,
+            None => std::future::pending().await,
+        }
+    };
     let result = tokio::select! {
         res = server.run() => res,
+        res = legacy => res,
         _ = shutdown => {
             info!("shutting down");
             Ok(())
@@ -132,20 +170,28 @@ impl Listener {
     /// Accepts with exponential backoff on errors (1, 2, 4 .. 64 s), as in
     /// mini-redis: errors like EMFILE are often transient.
     async fn accept(&mut self) -> Result<(TcpStream, SocketAddr), Error> {
-        let mut backoff = Duration::from_secs(1);
-        loop {
-            match self.listener.accept().await {
-                Ok(pair) => return Ok(pair),
-                Err(e) => {
-                    if backoff > MAX_ACCEPT_BACKOFF {
-                        return Err(e.into());
-                    }
-                    warn!(cause = %e, retry_in = ?backoff, "accept failed");
+        accept_with_backoff(&self.listener).await
+    }
+}
+
+/// Accepts one connection, retrying after errors with the backoff of
+/// [`Listener::accept`]; shared with the legacy listener.
+pub(crate) async fn accept_with_backoff(
+    listener: &TcpListener,
+) -> Result<(TcpStream, SocketAddr), Error> {
+    let mut backoff = Duration::from_secs(1);
+    loop {
+        match listener.accept().await {
+            Ok(pair) => return Ok(pair),
+            Err(e) => {
+                if backoff > MAX_ACCEPT_BACKOFF {
+                    return Err(e.into());
                 }
+                warn!(cause = %e, retry_in = ?backoff, "accept failed");
             }
-            time::sleep(backoff).await;
-            backoff *= 2;
         }
+        time::sleep(backoff).await;
+        backoff *= 2;
     }
 }
 

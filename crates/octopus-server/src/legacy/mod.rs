@@ -1,0 +1,147 @@
+//! The 2006 text protocol on a second port (`octopus serve --legacy-port`).
+//!
+//! Agents written for the original octopus-arm server speak a line protocol
+//! of commands (`GET_TASK`, `START`, `STEP`, `START_LOG`) and one number per
+//! line; protocol/LEGACY.md in the repository describes it with every
+//! deviation from 2006. Each connection gets its own environment of
+//! [`LegacyConfig::scene`] on its own simulation thread (the
+//! [`SimHandle`](crate::session::SimHandle) of protocol v1), and shares the
+//! server's connection limit, idle timeout and shutdown signal. The protocol
+//! has no error reply, so every refusal is a warning in the log and the end
+//! of that one connection.
+//!
+//! - [`handler`]: one connection: commands, their replies, why it closed.
+//! - [`parse`]: numbers as Java's `Scanner` read them.
+//! - [`format`]: doubles as Java's `Double.toString` writes them.
+
+pub mod format;
+pub mod handler;
+pub mod parse;
+
+use crate::connection::Connection;
+use crate::error::Error;
+use crate::limits::{Config, DEFAULT_LEGACY_SCENE, LEGACY_MAX_LINE_BYTES};
+use crate::server::accept_with_backoff;
+use crate::shutdown::Shutdown;
+use handler::{Handler, Stop};
+use std::sync::Arc;
+use tokio::net::TcpListener;
+use tokio::sync::{broadcast, mpsc, Semaphore};
+use tracing::{info, warn, Instrument};
+
+/// What every legacy connection gets.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LegacyConfig {
+    /// Built-in scene of each connection's environment (default:
+    /// [`DEFAULT_LEGACY_SCENE`]).
+    pub scene: String,
+    /// Seed of a connection's first episode; later `START`s draw the next
+    /// episodes of it, like protocol v1's `reset` without a seed (default 0).
+    pub seed: u64,
+}
+
+impl Default for LegacyConfig {
+    fn default() -> Self {
+        LegacyConfig {
+            scene: DEFAULT_LEGACY_SCENE.to_string(),
+            seed: 0,
+        }
+    }
+}
+
+impl LegacyConfig {
+    /// Checks, before the server starts, that the scene exists and fits the
+    /// server's limits, so a typo fails at startup instead of on every
+    /// connection.
+    pub fn validate(&self, config: &Config) -> Result<(), String> {
+        let scene = octopus_sim::Scene::builtin(&self.scene).map_err(|e| {
+            format!(
+                "legacy scene {:?} is not available: {e}; built-in scenes: {}",
+                self.scene,
+                octopus_sim::BUILTIN_SCENES.join(", ")
+            )
+        })?;
+        if scene.compartments() > config.max_compartments {
+            return Err(format!(
+                "legacy scene {:?} has {} compartments, over the limit of {}",
+                self.scene,
+                scene.compartments(),
+                config.max_compartments
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A bound listener for the legacy protocol, handed to
+/// [`server::run_with`](crate::server::run_with).
+#[derive(Debug)]
+pub struct LegacyListener {
+    /// The socket legacy agents connect to.
+    pub listener: TcpListener,
+    /// What each connection gets.
+    pub config: LegacyConfig,
+}
+
+/// What the legacy accept loop shares with the protocol v1 listener.
+#[derive(Debug)]
+pub(crate) struct Shared {
+    pub(crate) config: Arc<Config>,
+    /// The server's one connection limit, for both protocols.
+    pub(crate) limit_connections: Arc<Semaphore>,
+    pub(crate) notify_shutdown: broadcast::Sender<()>,
+    pub(crate) shutdown_complete_tx: mpsc::Sender<()>,
+}
+
+impl LegacyListener {
+    /// Accepts legacy connections until the future is dropped (at shutdown)
+    /// or accepting fails for good.
+    pub(crate) async fn run(self, shared: Shared) -> Result<(), Error> {
+        let legacy = Arc::new(self.config);
+        if let Ok(addr) = self.listener.local_addr() {
+            info!(%addr, scene = %legacy.scene, "accepting legacy connections");
+        }
+        let mut next_session: u64 = 1;
+        loop {
+            let (socket, peer) = accept_with_backoff(&self.listener).await?;
+            let id = next_session;
+            next_session += 1;
+            let span = tracing::info_span!(
+                "legacy",
+                id,
+                %peer,
+                agent = tracing::field::Empty
+            );
+            // The 2006 protocol has no way to say "busy": a connection over
+            // the limit is closed at once, which its agents saw whenever the
+            // one-client server was occupied.
+            let Ok(permit) = shared.limit_connections.clone().try_acquire_owned() else {
+                let max = shared.config.max_connections;
+                span.in_scope(|| warn!(max_connections = max, "connection limit reached; closing"));
+                drop(socket);
+                continue;
+            };
+            let handler = Handler {
+                id,
+                connection: Connection::new(socket, LEGACY_MAX_LINE_BYTES),
+                config: shared.config.clone(),
+                legacy: legacy.clone(),
+                shutdown: Shutdown::new(shared.notify_shutdown.subscribe()),
+                _shutdown_complete: shared.shutdown_complete_tx.clone(),
+                _permit: permit,
+            };
+            tokio::spawn(
+                async move {
+                    info!("connected");
+                    match handler.run().await {
+                        Stop::Eof => info!("disconnected"),
+                        Stop::Shutdown => info!("closed at shutdown"),
+                        Stop::Idle(secs) => info!(idle_timeout_s = secs, "idle timeout; closed"),
+                        Stop::Failed(e) => warn!(reason = %e, "closing the connection"),
+                    }
+                }
+                .instrument(span),
+            );
+        }
+    }
+}
