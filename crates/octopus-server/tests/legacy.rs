@@ -1,0 +1,363 @@
+//! The 2006 text protocol against an in-process server: replies, tolerance
+//! of CRLF and spaces, and malformed input closing only its own connection
+//! while other legacy and protocol v1 sessions go on.
+
+mod common;
+
+use common::{ok_data, REPLY_TIMEOUT};
+use octopus_server::legacy::{LegacyConfig, LegacyListener};
+use octopus_server::server::{run_with, ServeOptions};
+use octopus_server::Config;
+use serde_json::{json, Value};
+use std::net::SocketAddr;
+use tokio::io::{AsyncBufReadExt, AsyncWriteExt, BufReader};
+use tokio::net::tcp::{OwnedReadHalf, OwnedWriteHalf};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::sync::oneshot;
+use tokio::task::JoinHandle;
+
+/// Observation and action sizes of `legacy-food` (12 compartments, 2 food).
+const N_STATE: usize = 106;
+const N_ACTION: usize = 36;
+
+struct Servers {
+    json: SocketAddr,
+    legacy: SocketAddr,
+    stop: oneshot::Sender<()>,
+    task: JoinHandle<Result<(), octopus_server::Error>>,
+}
+
+async fn start(config: Config) -> Servers {
+    let json = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let legacy = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+    let addrs = (json.local_addr().unwrap(), legacy.local_addr().unwrap());
+    let (stop, stopped) = oneshot::channel::<()>();
+    let options = ServeOptions {
+        legacy: Some(LegacyListener {
+            listener: legacy,
+            config: LegacyConfig::default(),
+        }),
+    };
+    let task = tokio::spawn(run_with(
+        json,
+        config,
+        async move {
+            let _ = stopped.await;
+        },
+        options,
+    ));
+    Servers {
+        json: addrs.0,
+        legacy: addrs.1,
+        stop,
+        task,
+    }
+}
+
+/// A legacy agent: raw lines each way.
+struct Agent {
+    reader: BufReader<OwnedReadHalf>,
+    writer: OwnedWriteHalf,
+}
+
+impl Agent {
+    async fn connect(addr: SocketAddr) -> Agent {
+        let (r, w) = TcpStream::connect(addr)
+            .await
+            .expect("connect")
+            .into_split();
+        Agent {
+            reader: BufReader::new(r),
+            writer: w,
+        }
+    }
+
+    async fn send(&mut self, text: &str) {
+        self.writer.write_all(text.as_bytes()).await.expect("write");
+    }
+
+    /// One reply line; `None` once the server has closed.
+    async fn line(&mut self) -> Option<String> {
+        let mut line = String::new();
+        let n = tokio::time::timeout(REPLY_TIMEOUT, self.reader.read_line(&mut line))
+            .await
+            .expect("no reply and no close: the server hangs")
+            .ok()?;
+        if n == 0 {
+            return None;
+        }
+        assert_eq!(line.pop(), Some('\n'), "unterminated reply line");
+        assert!(!line.ends_with('\r'), "the server writes \\n only");
+        Some(line)
+    }
+
+    async fn expect_line(&mut self) -> String {
+        self.line()
+            .await
+            .expect("connection closed, expected a reply")
+    }
+
+    async fn int(&mut self) -> i64 {
+        let l = self.expect_line().await;
+        l.parse()
+            .unwrap_or_else(|_| panic!("{l:?} is not an integer"))
+    }
+
+    async fn observation(&mut self) -> Vec<f64> {
+        let n = self.int().await as usize;
+        assert_eq!(n, N_STATE);
+        let mut obs = Vec::with_capacity(n);
+        for _ in 0..n {
+            let l = self.expect_line().await;
+            obs.push(
+                l.parse()
+                    .unwrap_or_else(|_| panic!("{l:?} is not a double")),
+            );
+        }
+        obs
+    }
+
+    async fn start(&mut self) -> Vec<f64> {
+        self.send("START\n").await;
+        assert_eq!(self.int().await, 0, "START is never terminal");
+        self.observation().await
+    }
+
+    /// Sends `STEP` with the action written by `fmt`; returns reward,
+    /// terminal and observation.
+    async fn step_with(&mut self, action: &[f64], fmt: fn(f64) -> String) -> (f64, i64, Vec<f64>) {
+        let mut msg = format!("STEP\n{}\n", action.len());
+        for &a in action {
+            msg.push_str(&fmt(a));
+            msg.push('\n');
+        }
+        self.send(&msg).await;
+        let reward = self.expect_line().await.parse().expect("reward");
+        let terminal = self.int().await;
+        (reward, terminal, self.observation().await)
+    }
+
+    async fn step(&mut self, action: &[f64]) -> (f64, i64, Vec<f64>) {
+        self.step_with(action, |a| format!("{a:?}")).await
+    }
+
+    async fn expect_closed(&mut self) {
+        if let Some(l) = self.line().await {
+            panic!("expected the connection to be closed, got {l:?}");
+        }
+    }
+}
+
+fn action(k: usize) -> Vec<f64> {
+    (0..N_ACTION)
+        .map(|i| ((i * 7 + k * 3) % 11) as f64 / 10.0)
+        .collect()
+}
+
+/// A protocol v1 session on `legacy-food`, reset with seed 0.
+async fn json_session(addr: SocketAddr) -> (common::Client, Vec<f64>) {
+    let mut c = common::Client::connect(addr).await;
+    ok_data(
+        &c.request(json!({"type": "make", "data": {"scene": "legacy-food"}}))
+            .await,
+        "make",
+    );
+    let r = c
+        .request(json!({"type": "reset", "data": {"seed": 0}}))
+        .await;
+    let obs = floats(&ok_data(&r, "reset")["observation"]);
+    (c, obs)
+}
+
+async fn json_step(c: &mut common::Client, a: &[f64]) -> Vec<f64> {
+    let r = c
+        .request(json!({"type": "step", "data": {"action": a}}))
+        .await;
+    floats(&ok_data(&r, "step")["observation"])
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
+}
+
+fn same_bits(a: &[f64], b: &[f64], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    for (i, (x, y)) in a.iter().zip(b).enumerate() {
+        assert_eq!(x.to_bits(), y.to_bits(), "{what}: value {i}: {x} vs {y}");
+    }
+}
+
+#[tokio::test]
+async fn malformed_requests_close_only_their_connection() {
+    let s = start(Config::default()).await;
+    let mut good = Agent::connect(s.legacy).await;
+    good.send("GET_TASK\n").await;
+    assert_eq!(good.int().await, N_STATE as i64);
+    assert_eq!(good.int().await, N_ACTION as i64);
+    let (mut json, json_obs) = json_session(s.json).await;
+    same_bits(&good.start().await, &json_obs, "START vs reset");
+
+    let values = |v: &str| format!("{v}\n").repeat(N_ACTION);
+    let bad: Vec<(&str, String)> = vec![
+        ("oversized n", "STEP\n10001\n".to_string()),
+        ("negative n", "STEP\n-1\n".to_string()),
+        (
+            "n not the action size",
+            format!("STEP\n35\n{}", values("0.5")),
+        ),
+        ("garbage count", "STEP\nthirty-six\n".to_string()),
+        (
+            "garbage value",
+            format!("STEP\n36\n0.5\nabc\n{}", values("0.5")),
+        ),
+        ("NaN value", format!("STEP\n36\nNaN\n{}", values("0.5"))),
+        ("empty line", "GET_TASK\n\nGET_TASK\n".to_string()),
+        ("unknown command", "get_task\n".to_string()),
+        ("EOF mid-STEP", "STEP\n36\n0.5\n0.5\n".to_string()),
+        ("EOF in START_LOG", "START_LOG\n".to_string()),
+        ("overlong line", format!("STEP\n{}\n", "1".repeat(5000))),
+    ];
+    for (k, (what, input)) in bad.iter().enumerate() {
+        let mut agent = Agent::connect(s.legacy).await;
+        agent.send(input).await;
+        // Half-close, as a crashing agent would; without it the EOF cases
+        // would wait for more input.
+        agent.writer.shutdown().await.expect("shutdown");
+        if input.starts_with("GET_TASK") {
+            // The request before the empty line is still answered.
+            assert_eq!(agent.int().await, N_STATE as i64, "{what}");
+            assert_eq!(agent.int().await, N_ACTION as i64, "{what}");
+        }
+        agent.expect_closed().await;
+
+        // The others go on, in step with each other.
+        let a = action(k);
+        let (reward, terminal, obs) = good.step(&a).await;
+        assert_eq!((reward, terminal), (-0.01, 0), "{what}");
+        same_bits(&obs, &json_step(&mut json, &a).await, what);
+    }
+    drop(good);
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn crlf_spaces_and_java_number_forms_are_accepted() {
+    let s = start(Config::default()).await;
+    let mut plain = Agent::connect(s.legacy).await;
+    let mut crlf = Agent::connect(s.legacy).await;
+    // A newline before the first command was skipped in 2006 too.
+    crlf.send("\r\n  GET_TASK \r\n").await;
+    assert_eq!(crlf.int().await, N_STATE as i64);
+    assert_eq!(crlf.int().await, N_ACTION as i64);
+    crlf.send("START_LOG\r\n my agent \r\n START\r\n").await;
+    assert_eq!(crlf.int().await, 0);
+    same_bits(&crlf.observation().await, &plain.start().await, "START");
+
+    let a = action(1);
+    let (r1, t1, o1) = plain.step(&a).await;
+    // The same values in other forms Java's Scanner read ("5e-1", "1E0"),
+    // with CRLF and spaces around them.
+    let (r2, t2, o2) = crlf
+        .step_with(&a, |x| format!(" {:e} \r", x).replace("e0", "E0"))
+        .await;
+    assert_eq!((r1, t1), (r2, t2));
+    same_bits(&o1, &o2, "CRLF step");
+
+    // Out-of-range values are clamped as in 2006, infinities included.
+    let wild: Vec<f64> = a
+        .iter()
+        .map(|&x| match x {
+            x if x == 0.0 => f64::NEG_INFINITY,
+            x if x == 1.0 => 7.5,
+            x => x,
+        })
+        .collect();
+    let (_, _, clamped) = crlf
+        .step_with(&wild, |x| match x {
+            x if x == f64::NEG_INFINITY => "-Infinity".to_string(),
+            x => format!("{x:?}"),
+        })
+        .await;
+    let (_, _, direct) = plain.step(&a).await;
+    same_bits(&clamped, &direct, "clamped step");
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn step_before_start_starts_the_first_episode() {
+    let s = start(Config::default()).await;
+    let mut eager = Agent::connect(s.legacy).await;
+    let mut polite = Agent::connect(s.legacy).await;
+    polite.start().await;
+    let a = action(2);
+    let (_, _, o1) = eager.step(&a).await;
+    let (_, _, o2) = polite.step(&a).await;
+    same_bits(&o1, &o2, "implicit START");
+    // A later START resets to the same initial state (the scene has no
+    // randomisation, like every 2006 task).
+    same_bits(&eager.start().await, &polite.start().await, "second START");
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn shutdown_closes_legacy_connections_without_a_line() {
+    let s = start(Config::default()).await;
+    let mut agent = Agent::connect(s.legacy).await;
+    agent.start().await;
+    s.stop.send(()).unwrap();
+    agent.expect_closed().await;
+    tokio::time::timeout(REPLY_TIMEOUT, s.task)
+        .await
+        .expect("server did not stop")
+        .unwrap()
+        .unwrap();
+}
+
+#[tokio::test]
+async fn the_connection_limit_is_shared_with_protocol_v1() {
+    let config = Config {
+        max_connections: 1,
+        ..Config::default()
+    };
+    let s = start(config).await;
+    let (mut json, _) = json_session(s.json).await;
+    let mut refused = Agent::connect(s.legacy).await;
+    refused.send("GET_TASK\n").await;
+    refused.expect_closed().await;
+    json.request(json!({"type": "close"})).await;
+    json.expect_closed().await;
+    // The slot is free again once the v1 session has gone.
+    let mut agent = loop {
+        let mut a = Agent::connect(s.legacy).await;
+        a.send("GET_TASK\n").await;
+        if a.line().await.is_some() {
+            break a;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    };
+    assert_eq!(agent.int().await, N_ACTION as i64);
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn an_idle_legacy_connection_is_closed() {
+    let config = Config {
+        idle_timeout: Some(std::time::Duration::from_secs(1)),
+        ..Config::default()
+    };
+    let s = start(config).await;
+    let mut agent = Agent::connect(s.legacy).await;
+    // Half a command, then silence: the server must not wait forever.
+    agent.send("STEP\n36\n").await;
+    agent.expect_closed().await;
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+}
