@@ -198,4 +198,46 @@ mod tests {
         }
         assert_eq!(out, "0.25\n-1.0E-9\n3.0\n");
     }
+
+    /// Java's own output for 1390 doubles: specification edge cases, random
+    /// bit patterns, random values of every magnitude and observations of
+    /// the 2006 reference trajectories. JDK 17 predates the shortest-digits
+    /// rule, so where it prints more digits than needed we only require the
+    /// same double with fewer digits; and where one digit suffices it does
+    /// not look for a closer two-digit decimal (`1.0E-323`, where the rule
+    /// gives `9.9E-324`).
+    #[test]
+    fn agrees_with_jdk17() {
+        let table = include_str!("testdata/double_tostring_jdk17.tsv");
+        let mut longer_in_jdk17 = Vec::new();
+        for line in table.lines().filter(|l| !l.starts_with('#')) {
+            let (hex, java) = line.split_once('\t').expect("two columns");
+            let x = f64::from_bits(u64::from_str_radix(hex, 16).expect("hex bits"));
+            let ours = double_to_string(x);
+            if ours == java {
+                continue;
+            }
+            let digits = |s: &str| {
+                let m = s.split('E').next().unwrap_or(s);
+                m.trim_start_matches(['-', '0', '.'])
+                    .replace('.', "")
+                    .trim_end_matches('0')
+                    .len()
+            };
+            let back: f64 = ours.parse().expect("our output parses");
+            assert!(
+                back.to_bits() == x.to_bits()
+                    && (digits(&ours) < digits(java) || digits(&ours) == 2),
+                "{hex}: ours {ours}, Java {java}"
+            );
+            assert_eq!(
+                ours.contains('E'),
+                java.contains('E'),
+                "{hex}: notation differs: ours {ours}, Java {java}"
+            );
+            longer_in_jdk17.push((ours, java.to_string()));
+        }
+        // JDK 17's extra digits are rare; many would mean a bug of ours.
+        assert!(longer_in_jdk17.len() < 20, "{longer_in_jdk17:?}");
+    }
 }
