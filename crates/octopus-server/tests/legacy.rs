@@ -271,10 +271,14 @@ async fn crlf_spaces_and_java_number_forms_are_accepted() {
     // Out-of-range values are clamped as in 2006, infinities included.
     let wild: Vec<f64> = a
         .iter()
-        .map(|&x| match x {
-            x if x == 0.0 => f64::NEG_INFINITY,
-            x if x == 1.0 => 7.5,
-            x => x,
+        .map(|&x| {
+            if x == 0.0 {
+                f64::NEG_INFINITY
+            } else if x == 1.0 {
+                7.5
+            } else {
+                x
+            }
         })
         .collect();
     let (_, _, clamped) = crlf
