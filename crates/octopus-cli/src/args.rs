@@ -104,8 +104,9 @@ pub struct ServeArgs {
     pub token: Option<String>,
 
     /// Also serve the 2006 text protocol (GET_TASK, START, STEP, START_LOG) on
-    /// this port of the same address; 0 picks a free port. Its address is the
-    /// second line of stdout: `legacy listening on ADDR`.
+    /// this port of the same address (loopback only: the 2006 protocol has no
+    /// access token); 0 picks a free port. Its address is the second line of
+    /// stdout: `legacy listening on ADDR`.
     #[arg(long)]
     pub legacy_port: Option<u16>,
 
@@ -127,6 +128,13 @@ impl ServeArgs {
         if token.is_none() && !is_loopback(&self.bind) {
             return Err(format!(
                 "binding {} (not loopback) requires an access token: pass --token or set {TOKEN_ENV}",
+                self.bind
+            ));
+        }
+        if self.legacy_port.is_some() && !is_loopback(&self.bind) {
+            return Err(format!(
+                "--legacy-port needs a loopback --bind (got {}): the 2006 protocol cannot \
+                 carry the access token, so it would be open to anyone who can reach it",
                 self.bind
             ));
         }
@@ -192,5 +200,40 @@ mod tests {
         for not in ["0.0.0.0", "::", "192.0.2.1", "example.org", ""] {
             assert!(!is_loopback(not), "{not}");
         }
+    }
+
+    fn serve(args: &[&str]) -> ServeArgs {
+        let cli = Cli::try_parse_from([&["octopus", "serve"], args].concat()).expect("parses");
+        match cli.command {
+            Command::Serve(a) => a,
+            other => panic!("not serve: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_legacy_port_needs_loopback_even_with_a_token() {
+        let a = serve(&["--legacy-port", "0", "--legacy-scene", "legacy-target"]);
+        assert!(a.config().is_ok());
+        let (port, legacy) = a.legacy().expect("legacy settings");
+        assert_eq!(
+            (port, legacy.scene.as_str(), legacy.seed),
+            (0, "legacy-target", 0)
+        );
+        let a = serve(&[
+            "--bind",
+            "0.0.0.0",
+            "--token",
+            "s3cret",
+            "--legacy-port",
+            "0",
+        ]);
+        let e = a.config().unwrap_err();
+        assert!(e.contains("--legacy-port needs a loopback --bind"), "{e}");
+        assert!(serve(&["--bind", "0.0.0.0", "--token", "s3cret"])
+            .config()
+            .is_ok());
+        assert!(serve(&[]).legacy().is_none());
+        // The legacy flags mean nothing without the port.
+        assert!(Cli::try_parse_from(["octopus", "serve", "--legacy-seed", "3"]).is_err());
     }
 }
