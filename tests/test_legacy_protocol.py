@@ -15,6 +15,7 @@ import json
 import re
 import socket
 import threading
+import time
 from typing import List, Tuple
 
 import pytest
@@ -98,10 +99,15 @@ class JsonSession:
 
 
 def legacy_address(server) -> Tuple[str, int]:
-    for line in server.stdout_lines[1:]:
-        m = LEGACY_RE.search(line)
-        if m:
-            return m.group(1).strip("[]"), int(m.group(2))
+    # The harness returns once the first stdout line is in; the second, written in the same
+    # flush, may still be on its way through the reader thread.
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        for line in server.stdout_lines[1:]:
+            m = LEGACY_RE.search(line)
+            if m:
+                return m.group(1).strip("[]"), int(m.group(2))
+        time.sleep(0.01)
     pytest.fail(f"no 'legacy listening on' line in {server.stdout_lines}")
 
 
@@ -150,7 +156,10 @@ def test_two_legacy_agents_at_once_agree_with_protocol_v1(start_server) -> None:
                 v1.close()
             assert rewards[k] == ref_rewards
             for t, (a, b) in enumerate(zip(legacy[k], ref)):
-                assert a == b, f"agent {k}, step {t}: legacy and v1 observations differ"
+                # float.hex is exact and tells -0.0 from 0.0: a bit-for-bit comparison.
+                assert [x.hex() for x in a] == [x.hex() for x in b], (
+                    f"agent {k}, step {t}: legacy and v1 observations differ"
+                )
 
         # A second episode on one agent while the other keeps stepping: START is the
         # initial state again, and the other session is untouched.
