@@ -118,6 +118,11 @@ pub struct ServeArgs {
     /// next episodes of it).
     #[arg(long, default_value_t = 0, requires = "legacy_port")]
     pub legacy_seed: u64,
+
+    /// Directory where START_LOG writes the 2006 reward log, under a name the
+    /// server chooses (never the client's path); without it, none is written.
+    #[arg(long, requires = "legacy_port")]
+    pub legacy_log_dir: Option<std::path::PathBuf>,
 }
 
 impl ServeArgs {
@@ -155,6 +160,7 @@ impl ServeArgs {
             let config = LegacyConfig {
                 scene: self.legacy_scene.clone(),
                 seed: self.legacy_seed,
+                log_dir: self.legacy_log_dir.clone(),
             };
             (port, config)
         })

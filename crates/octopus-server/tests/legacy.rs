@@ -28,6 +28,10 @@ struct Servers {
 }
 
 async fn start(config: Config) -> Servers {
+    start_with(config, LegacyConfig::default()).await
+}
+
+async fn start_with(config: Config, legacy_config: LegacyConfig) -> Servers {
     let json = TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let legacy = TcpListener::bind("127.0.0.1:0").await.expect("bind");
     let addrs = (json.local_addr().unwrap(), legacy.local_addr().unwrap());
@@ -35,7 +39,7 @@ async fn start(config: Config) -> Servers {
     let options = ServeOptions {
         legacy: Some(LegacyListener {
             listener: legacy,
-            config: LegacyConfig::default(),
+            config: legacy_config,
         }),
     };
     let task = tokio::spawn(run_with(
@@ -364,4 +368,54 @@ async fn an_idle_legacy_connection_is_closed() {
     agent.expect_closed().await;
     s.stop.send(()).unwrap();
     s.task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn start_log_writes_the_reward_log_only_in_the_operator_directory() {
+    let root = std::env::temp_dir().join(format!("octopus-legacy-logs-{}", std::process::id()));
+    let dir = root.join("logs");
+    std::fs::create_dir_all(&dir).unwrap();
+    let legacy = LegacyConfig {
+        log_dir: Some(dir.clone()),
+        ..LegacyConfig::default()
+    };
+    let s = start_with(Config::default(), legacy).await;
+    let mut agent = Agent::connect(s.legacy).await;
+    // A 2006 client could name any path; here it only labels the file.
+    agent.send("START_LOG\n../escape\n").await;
+    agent.start().await;
+    agent.step(&action(0)).await;
+    agent.step(&action(1)).await;
+    drop(agent);
+    // The log is complete once the server has seen the connection end.
+    let deadline = std::time::Instant::now() + REPLY_TIMEOUT;
+    let (name, text) = loop {
+        let files: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        assert!(files.len() <= 1, "{files:?}");
+        if let Some(path) = files.first() {
+            let text = std::fs::read_to_string(path).unwrap();
+            if !text.is_empty() {
+                let name = path.file_name().unwrap().to_string_lossy().into_owned();
+                break (name, text);
+            }
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "no reward log written"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    };
+    assert!(
+        name.starts_with("escape-") && name.ends_with("-1.log"),
+        "{name}"
+    );
+    assert_eq!(text, "-0.01 -0.01 ");
+    let outside: Vec<_> = std::fs::read_dir(&root).unwrap().collect();
+    assert_eq!(outside.len(), 1, "only the logs directory in {root:?}");
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+    std::fs::remove_dir_all(&root).unwrap();
 }

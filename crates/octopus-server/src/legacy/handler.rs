@@ -12,6 +12,7 @@
 
 use super::format::push_double;
 use super::parse::{parse_double, parse_int, NumberError};
+use super::reward_log::RewardLog;
 use super::LegacyConfig;
 use crate::connection::{Connection, FrameError};
 use crate::error::ProtoError;
@@ -22,7 +23,7 @@ use octopus_sim::{Env, EpisodeStatus, ResetOptions, Scene};
 use std::sync::Arc;
 use tokio::sync::{mpsc, OwnedSemaphorePermit};
 use tokio::time::{self, Instant};
-use tracing::{debug, info};
+use tracing::{debug, info, warn};
 
 /// Why a legacy connection was closed.
 #[derive(Debug)]
@@ -112,6 +113,8 @@ pub(crate) struct Handler {
     pub(crate) _shutdown_complete: mpsc::Sender<()>,
     /// Dropped with the handler, freeing a connection slot.
     pub(crate) _permit: OwnedSemaphorePermit,
+    /// The reward log of the last `START_LOG`, with `--legacy-log-dir`.
+    pub(crate) log: Option<RewardLog>,
 }
 
 /// The environment's sizes, fixed for the connection.
@@ -236,7 +239,7 @@ impl Handler {
             action.push(x.clamp(0.0, 1.0));
         }
         let seed = self.legacy.seed;
-        let (reward, terminal, observation) = sim
+        let (simulated, reward, terminal, observation) = sim
             .call(move |session| {
                 let env = session.env()?;
                 match env.status() {
@@ -247,15 +250,24 @@ impl Handler {
                     }
                     // 2006: a terminal task answers with the frozen state,
                     // terminal, reward 0, and simulates nothing.
-                    EpisodeStatus::Over => return Ok((0.0, true, env.observation().to_vec())),
+                    EpisodeStatus::Over => {
+                        return Ok((false, 0.0, true, env.observation().to_vec()))
+                    }
                     EpisodeStatus::Running => {}
                 }
                 let outcome = env.step(&action)?;
                 let terminal = outcome.terminated || outcome.truncated;
-                Ok((outcome.reward, terminal, env.observation().to_vec()))
+                Ok((true, outcome.reward, terminal, env.observation().to_vec()))
             })
             .await
             .map_err(|e| fail(LegacyError::Sim(e)))?;
+        if let (true, Some(log)) = (simulated, &mut self.log) {
+            // A failing log costs the log, never the session (2006 crashed).
+            if let Err(e) = log.step(reward, terminal) {
+                warn!(path = %log.path().display(), cause = %e, "reward log failed; stopped");
+                self.log = None;
+            }
+        }
         let mut out = String::new();
         push_double(&mut out, reward, &mut String::new());
         out.push_str(if terminal { "\n1\n" } else { "\n0\n" });
@@ -264,13 +276,27 @@ impl Handler {
     }
 
     /// `START_LOG name`: 2006 wrote `name-DATE.log` where the client said;
-    /// a client never chooses a path here, so the name only labels the
-    /// connection in the log.
+    /// a client never chooses a path here, so the name labels the connection
+    /// in the log and, with `--legacy-log-dir`, names a reward log there.
     async fn start_log(&mut self, deadline: &mut Option<Instant>) -> Result<(), Stop> {
         let line = self.expect_line(deadline, "START_LOG").await?;
         let name = line.trim();
         tracing::Span::current().record("agent", name);
-        info!(agent = ?name, "START_LOG: agent label recorded (no file is written)");
+        let Some(dir) = &self.legacy.log_dir else {
+            info!(agent = ?name, "START_LOG: agent label recorded (no file is written)");
+            return Ok(());
+        };
+        // Replaces the previous log: 2006 kept adding observers instead.
+        self.log = match RewardLog::create(dir, name, self.id) {
+            Ok(log) => {
+                info!(agent = ?name, path = %log.path().display(), "START_LOG: reward log");
+                Some(log)
+            }
+            Err(e) => {
+                warn!(agent = ?name, dir = %dir.display(), cause = %e, "cannot create the reward log");
+                None
+            }
+        };
         Ok(())
     }
 

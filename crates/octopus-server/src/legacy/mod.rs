@@ -13,10 +13,12 @@
 //! - [`handler`]: one connection: commands, their replies, why it closed.
 //! - [`parse`]: numbers as Java's `Scanner` read them.
 //! - [`format`]: doubles as Java's `Double.toString` writes them.
+//! - [`reward_log`]: the 2006 reward log, only in an operator-given directory.
 
 pub mod format;
 pub mod handler;
 pub mod parse;
+pub mod reward_log;
 
 use crate::connection::Connection;
 use crate::error::Error;
@@ -38,6 +40,9 @@ pub struct LegacyConfig {
     /// Seed of a connection's first episode; later `START`s draw the next
     /// episodes of it, like protocol v1's `reset` without a seed (default 0).
     pub seed: u64,
+    /// Directory for the 2006 reward logs that `START_LOG` asks for, under
+    /// server-chosen names; `None` (the default) writes none.
+    pub log_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for LegacyConfig {
@@ -45,6 +50,7 @@ impl Default for LegacyConfig {
         LegacyConfig {
             scene: DEFAULT_LEGACY_SCENE.to_string(),
             seed: 0,
+            log_dir: None,
         }
     }
 }
@@ -68,6 +74,14 @@ impl LegacyConfig {
                 scene.compartments(),
                 config.max_compartments
             ));
+        }
+        if let Some(dir) = &self.log_dir {
+            if !dir.is_dir() {
+                return Err(format!(
+                    "legacy log directory {} is not a directory",
+                    dir.display()
+                ));
+            }
         }
         Ok(())
     }
@@ -129,6 +143,7 @@ impl LegacyListener {
                 shutdown: Shutdown::new(shared.notify_shutdown.subscribe()),
                 _shutdown_complete: shared.shutdown_complete_tx.clone(),
                 _permit: permit,
+                log: None,
             };
             tokio::spawn(
                 async move {
