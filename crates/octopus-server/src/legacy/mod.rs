@@ -12,7 +12,7 @@
 //!
 //! - [`handler`]: one connection: commands, their replies, why it closed.
 //! - [`parse`]: numbers as Java's `Scanner` read them.
-//! - [`format`]: doubles as Java's `Double.toString` writes them.
+//! - [`format`](mod@format): doubles as Java's `Double.toString` writes them.
 //! - [`reward_log`]: the 2006 reward log, only in an operator-given directory.
 
 pub mod format;

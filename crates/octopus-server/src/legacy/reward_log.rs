@@ -67,7 +67,7 @@ impl RewardLog {
 }
 
 /// The client's name as a file-name label: ASCII letters, digits, `-` and
-/// `_` only (others dropped), at most [`MAX_LABEL`] of them, `agent` if
+/// `_` only (others dropped), at most 64 of them, `agent` if
 /// nothing is left. No separator, dot or control character survives, so the
 /// label cannot leave the directory or hide the file.
 pub fn label(name: &str) -> String {
