@@ -1,10 +1,11 @@
 //! Command-line arguments of `octopus` (clap derive).
 
 use clap::{Args, Parser, Subcommand};
+use octopus_server::legacy::LegacyConfig;
 use octopus_server::limits::{
-    default_sim_threads, AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_MAX_BATCH,
-    DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD, DEFAULT_MAX_TARGETS,
-    DEFAULT_PORT, TOKEN_ENV,
+    default_sim_threads, AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LEGACY_SCENE,
+    DEFAULT_MAX_BATCH, DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD,
+    DEFAULT_MAX_TARGETS, DEFAULT_PORT, TOKEN_ENV,
 };
 use octopus_server::Config;
 use std::net::IpAddr;
@@ -129,6 +130,26 @@ pub struct ServeArgs {
     /// missing, never truncated).
     #[arg(long, value_name = "LOG", requires = "evaluate")]
     pub results: Option<std::path::PathBuf>,
+    /// Also serve the 2006 text protocol (GET_TASK, START, STEP, START_LOG) on
+    /// this port of the same address (loopback only: the 2006 protocol has no
+    /// access token); 0 picks a free port. Its address is the second line of
+    /// stdout: `legacy listening on ADDR`.
+    #[arg(long)]
+    pub legacy_port: Option<u16>,
+
+    /// Built-in scene of every legacy connection.
+    #[arg(long, default_value = DEFAULT_LEGACY_SCENE, requires = "legacy_port")]
+    pub legacy_scene: String,
+
+    /// Seed of each legacy connection's first episode (later STARTs draw the
+    /// next episodes of it).
+    #[arg(long, default_value_t = 0, requires = "legacy_port")]
+    pub legacy_seed: u64,
+
+    /// Directory where START_LOG writes the 2006 reward log, under a name the
+    /// server chooses (never the client's path); without it, none is written.
+    #[arg(long, requires = "legacy_port")]
+    pub legacy_log_dir: Option<std::path::PathBuf>,
 }
 
 impl ServeArgs {
@@ -139,6 +160,13 @@ impl ServeArgs {
         if token.is_none() && !is_loopback(&self.bind) {
             return Err(format!(
                 "binding {} (not loopback) requires an access token: pass --token or set {TOKEN_ENV}",
+                self.bind
+            ));
+        }
+        if self.legacy_port.is_some() && !is_loopback(&self.bind) {
+            return Err(format!(
+                "--legacy-port needs a loopback --bind (got {}): the 2006 protocol cannot \
+                 carry the access token, so it would be open to anyone who can reach it",
                 self.bind
             ));
         }
@@ -154,6 +182,18 @@ impl ServeArgs {
             sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
             // Set by the caller once the suite and the log are open.
             evaluation: None,
+        })
+    }
+
+    /// The legacy listener's settings, when `--legacy-port` is given.
+    pub fn legacy(&self) -> Option<(u16, LegacyConfig)> {
+        self.legacy_port.map(|port| {
+            let config = LegacyConfig {
+                scene: self.legacy_scene.clone(),
+                seed: self.legacy_seed,
+                log_dir: self.legacy_log_dir.clone(),
+            };
+            (port, config)
         })
     }
 }
@@ -197,5 +237,40 @@ mod tests {
         for not in ["0.0.0.0", "::", "192.0.2.1", "example.org", ""] {
             assert!(!is_loopback(not), "{not}");
         }
+    }
+
+    fn serve(args: &[&str]) -> ServeArgs {
+        let cli = Cli::try_parse_from([&["octopus", "serve"], args].concat()).expect("parses");
+        match cli.command {
+            Command::Serve(a) => a,
+            other => panic!("not serve: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_legacy_port_needs_loopback_even_with_a_token() {
+        let a = serve(&["--legacy-port", "0", "--legacy-scene", "legacy-target"]);
+        assert!(a.config().is_ok());
+        let (port, legacy) = a.legacy().expect("legacy settings");
+        assert_eq!(
+            (port, legacy.scene.as_str(), legacy.seed),
+            (0, "legacy-target", 0)
+        );
+        let a = serve(&[
+            "--bind",
+            "0.0.0.0",
+            "--token",
+            "s3cret",
+            "--legacy-port",
+            "0",
+        ]);
+        let e = a.config().unwrap_err();
+        assert!(e.contains("--legacy-port needs a loopback --bind"), "{e}");
+        assert!(serve(&["--bind", "0.0.0.0", "--token", "s3cret"])
+            .config()
+            .is_ok());
+        assert!(serve(&[]).legacy().is_none());
+        // The legacy flags mean nothing without the port.
+        assert!(Cli::try_parse_from(["octopus", "serve", "--legacy-seed", "3"]).is_err());
     }
 }

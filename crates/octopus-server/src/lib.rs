@@ -39,6 +39,7 @@ pub mod error;
 pub mod evaluate;
 #[cfg(feature = "fault-injection")]
 pub mod fault;
+pub mod legacy;
 pub mod limits;
 pub mod protocol;
 pub mod server;
