@@ -386,6 +386,7 @@ class Client:
         protocol: int = PROTOCOL_VERSION,
         client: str = CLIENT_NAME,
         token: Optional[str] = None,
+        agent: Optional[str] = None,
     ) -> Dict[str, Any]:
         """Introduce the client; returns the server's description.
 
@@ -395,6 +396,10 @@ class Client:
         ``default_scene``, ``capabilities`` and ``limits``; it is also kept in
         :attr:`server_info`.
 
+        On an evaluation server (protocol section 10) ``agent`` names the agent
+        in the results log, and the reply's ``evaluation`` object holds the
+        suite's plan and the first episode (``evaluation["started"]``).
+
         Raises:
             OctopusError: ``version_mismatch`` if the server does not speak
                 ``protocol``; ``unauthorized`` for a missing or wrong token.
@@ -402,6 +407,8 @@ class Client:
         data: Dict[str, Any] = {"protocol": protocol, "client": client}
         if token is not None:
             data["token"] = token
+        if agent is not None:
+            data["agent"] = agent
         info = self.request("hello", data)
         self.server_info = info
         return info

@@ -47,6 +47,8 @@ ERROR_CODES = frozenset(
         "internal",
         "shutting_down",
         "unauthorized",
+        "forbidden",
+        "think_time_exceeded",
     }
 )
 

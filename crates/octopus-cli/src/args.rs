@@ -27,6 +27,15 @@ pub enum Command {
     Scenes,
     /// Run a benchmark (build with --release): results on stdout, CSV and SVG in --out.
     Bench(BenchArgs),
+    /// Print the score table of every agent run in an evaluation results log.
+    EvaluateSummary(SummaryArgs),
+}
+
+/// Flags of `octopus evaluate-summary`.
+#[derive(Debug, Args)]
+pub struct SummaryArgs {
+    /// The results log written by `octopus serve --evaluate SUITE --results LOG`.
+    pub log: std::path::PathBuf,
 }
 
 /// Flags of `octopus bench`.
@@ -100,6 +109,16 @@ pub struct ServeArgs {
     /// Required to bind an address other than loopback.
     #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
     pub token: Option<String>,
+
+    /// Evaluation mode: every connecting agent plays this suite (TOML, see
+    /// docs/EVALUATION.md) and may only step; needs --results.
+    #[arg(long, value_name = "SUITE", requires = "results")]
+    pub evaluate: Option<std::path::PathBuf>,
+
+    /// The append-only JSON Lines results log of evaluation mode (created if
+    /// missing, never truncated).
+    #[arg(long, value_name = "LOG", requires = "evaluate")]
+    pub results: Option<std::path::PathBuf>,
 }
 
 impl ServeArgs {
@@ -121,6 +140,8 @@ impl ServeArgs {
             max_food: self.max_food,
             max_targets: self.max_targets,
             token,
+            // Set by the caller once the suite and the log are open.
+            evaluation: None,
         })
     }
 }

@@ -30,7 +30,50 @@ fn main() -> ExitCode {
         }
         Command::Serve(args) => serve(args),
         Command::Bench(args) => bench(&args),
+        Command::EvaluateSummary(args) => evaluate_summary(&args.log),
     }
+}
+
+/// Loads the suite and opens the results log for `serve --evaluate`.
+fn evaluation(
+    suite: &std::path::Path,
+    results: &std::path::Path,
+) -> anyhow::Result<octopus_server::evaluate::EvaluationMode> {
+    use octopus_server::evaluate::{log::ResultsLog, suite::Suite, Evaluation, EvaluationMode};
+    let suite = Suite::load(suite)?;
+    let log = ResultsLog::open(results)?;
+    tracing::info!(
+        suite = %suite.name,
+        scenes = suite.scenes.len(),
+        episodes = suite.total_episodes(),
+        results = %results.display(),
+        "evaluation mode"
+    );
+    let eval = Evaluation::new(suite, log, Box::new(std::io::stdout()))?;
+    Ok(EvaluationMode(std::sync::Arc::new(eval)))
+}
+
+/// Prints the score tables of a results log.
+fn evaluate_summary(path: &std::path::Path) -> ExitCode {
+    use octopus_server::evaluate::{log::read_log, score::summarize};
+    let (lines, bad) = match read_log(path) {
+        Ok(read) => read,
+        Err(e) => {
+            eprintln!("octopus: cannot read {}: {e}", path.display());
+            return ExitCode::FAILURE;
+        }
+    };
+    for n in &bad {
+        eprintln!(
+            "octopus: {}:{n}: not a results line (torn by a crash?); skipped",
+            path.display()
+        );
+    }
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(summarize(&lines).as_bytes()) {
+        return io_exit(&e);
+    }
+    ExitCode::SUCCESS
 }
 
 /// Runs one benchmark of the octopus-bench library.
@@ -78,13 +121,22 @@ fn serve(args: ServeArgs) -> ExitCode {
         eprintln!("octopus: {e:#}");
         return ExitCode::from(2);
     }
-    let config = match args.config() {
+    let mut config = match args.config() {
         Ok(config) => config,
         Err(e) => {
             eprintln!("octopus: {e}");
             return ExitCode::from(2);
         }
     };
+    if let (Some(suite), Some(results)) = (&args.evaluate, &args.results) {
+        match evaluation(suite, results) {
+            Ok(mode) => config.evaluation = Some(mode),
+            Err(e) => {
+                eprintln!("octopus: {e:#}");
+                return ExitCode::from(2);
+            }
+        }
+    }
     if let Err(e) = config.validate() {
         eprintln!("octopus: {e}");
         return ExitCode::from(2);

@@ -41,11 +41,16 @@ pub enum ErrorCode {
     ShuttingDown,
     /// The server requires an access token and the session has not sent the right one.
     Unauthorized,
+    /// An evaluation server refuses the command (`make`, `reset`, state access).
+    Forbidden,
+    /// On an evaluation server, the step came after the think-time limit; the
+    /// episode was aborted.
+    ThinkTimeExceeded,
 }
 
 impl ErrorCode {
     /// Every code, in the order of the protocol's table.
-    pub const ALL: [ErrorCode; 17] = [
+    pub const ALL: [ErrorCode; 19] = [
         ErrorCode::BadJson,
         ErrorCode::BadFrame,
         ErrorCode::UnknownCommand,
@@ -63,6 +68,8 @@ impl ErrorCode {
         ErrorCode::Internal,
         ErrorCode::ShuttingDown,
         ErrorCode::Unauthorized,
+        ErrorCode::Forbidden,
+        ErrorCode::ThinkTimeExceeded,
     ];
 
     /// The code as written on the wire, e.g. `"bad_json"`.
@@ -85,6 +92,8 @@ impl ErrorCode {
             ErrorCode::Internal => "internal",
             ErrorCode::ShuttingDown => "shutting_down",
             ErrorCode::Unauthorized => "unauthorized",
+            ErrorCode::Forbidden => "forbidden",
+            ErrorCode::ThinkTimeExceeded => "think_time_exceeded",
         }
     }
 }

@@ -15,6 +15,7 @@
 //! - [`session`]: the per-session simulation thread and its handle.
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
+//! - [`evaluate`]: competition evaluation mode (suite, seeds, results log, scores).
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), octopus_server::Error> {
@@ -27,6 +28,7 @@
 pub mod command;
 pub mod connection;
 pub mod error;
+pub mod evaluate;
 pub mod limits;
 pub mod protocol;
 pub mod server;

@@ -100,6 +100,9 @@ pub struct Config {
     /// Access token every session must present in `hello` before any other
     /// request (default: none, for loopback use).
     pub token: Option<AccessToken>,
+    /// Evaluation mode: every session plays this suite instead of serving
+    /// `make`/`reset` (default: none, a normal server).
+    pub evaluation: Option<crate::evaluate::EvaluationMode>,
 }
 
 impl Default for Config {
@@ -112,6 +115,7 @@ impl Default for Config {
             max_food: DEFAULT_MAX_FOOD,
             max_targets: DEFAULT_MAX_TARGETS,
             token: None,
+            evaluation: None,
         }
     }
 }

@@ -8,6 +8,7 @@
 use crate::command::{Command, Context};
 use crate::connection::{Connection, FrameError};
 use crate::error::{Error, ErrorCode, ProtoError};
+use crate::evaluate::AgentRun;
 use crate::limits::{Config, MAX_ACCEPT_BACKOFF, MAX_LINE_BYTES, UNSOLICITED_WRITE_TIMEOUT};
 use crate::protocol::{Reply, Request};
 use crate::session::SimHandle;
@@ -115,6 +116,11 @@ impl Listener {
                 _shutdown_complete: self.shutdown_complete_tx.clone(),
                 _permit: permit,
                 authenticated: self.config.token.is_none(),
+                eval: self
+                    .config
+                    .evaluation
+                    .as_ref()
+                    .map(|mode| AgentRun::new(mode.0.clone(), session_id)),
             };
             tokio::spawn(
                 async move {
@@ -178,6 +184,10 @@ struct Handler {
     connection: Connection,
     config: Arc<Config>,
     shutdown: Shutdown,
+    /// Evaluation mode: this agent's pass through the suite. Declared before
+    /// `_shutdown_complete` so that its drop (which logs an interrupted
+    /// episode) finishes before [`run`] can return.
+    eval: Option<AgentRun>,
     /// Dropped with the handler; [`run`] waits until all are gone.
     _shutdown_complete: mpsc::Sender<()>,
     /// Dropped with the handler, freeing a connection slot.
@@ -213,6 +223,12 @@ impl Handler {
                     );
                     send_unsolicited(&mut self.connection, error).await;
                     return Ok(());
+                }
+                _ = sleep_until(self.eval.as_ref().and_then(AgentRun::deadline)) => {
+                    if let Some(agent) = &mut self.eval {
+                        agent.on_deadline(&sim).await;
+                    }
+                    continue;
                 }
                 _ = sleep_until(deadline) => {
                     let secs = idle.map_or(0, |d| d.as_secs());
@@ -269,6 +285,9 @@ impl Handler {
                 },
             };
             self.write_reply(&reply).await?;
+            if let Some(agent) = &mut self.eval {
+                agent.reply_written();
+            }
             if close {
                 self.connection.linger(UNSOLICITED_WRITE_TIMEOUT).await;
                 return Ok(());
@@ -307,7 +326,7 @@ impl Handler {
     }
 
     async fn execute(
-        &self,
+        &mut self,
         id: Option<crate::protocol::Id>,
         command: Command,
         sim: &SimHandle,
@@ -320,7 +339,11 @@ impl Handler {
             sim,
         };
         let started = Instant::now();
-        let reply = match command.apply(&ctx).await {
+        let result = match &mut self.eval {
+            Some(agent) => agent.execute(command, &ctx).await,
+            None => command.apply(&ctx).await,
+        };
+        let reply = match result {
             Ok(body) => Reply::ok(id, body),
             Err(e) => {
                 debug!(command = name, code = %e.code, message = %e.message, "command failed");

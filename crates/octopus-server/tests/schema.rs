@@ -45,11 +45,13 @@ fn every_request_type_matches_the_schema() {
             protocol: 1,
             client: Some("t".into()),
             token: Some("s3cret".into()),
+            agent: Some("curl-bot".into()),
         }),
         Command::Hello(HelloRequest {
             protocol: 1,
             client: None,
             token: None,
+            agent: None,
         }),
         Command::Make(MakeRequest::default()),
         Command::Make(MakeRequest {
