@@ -263,13 +263,14 @@ async fn the_secret_and_the_seeds_never_reach_the_wire() {
 
 #[tokio::test]
 async fn a_late_step_aborts_the_episode_and_the_suite_moves_on() {
-    let f = start(2, 150).await;
+    // Generous margins: the machine may be loaded, and the first step must be on time.
+    let f = start(2, 600).await;
     let mut c = f.server.connect().await;
     let r = c.request(hello("slow")).await;
     let n = action_size(&ok_data(&r, "hello")["evaluation"]["started"]);
     let r = c.request(action(n)).await;
     ok_data(&r, "step");
-    tokio::time::sleep(Duration::from_millis(400)).await;
+    tokio::time::sleep(Duration::from_millis(1500)).await;
     // The abort is on disk before the agent says anything.
     let lines = wait_for_lines(&f.log, 1).await;
     let LogLine::Episode(e) = &lines[0] else {
@@ -279,7 +280,7 @@ async fn a_late_step_aborts_the_episode_and_the_suite_moves_on() {
     assert_eq!(e.result.steps, 1);
     assert!(e.result.aborted && !e.result.truncated);
     let msg = err_code(&c.request(action(n)).await, "think_time_exceeded").to_string();
-    assert!(msg.contains("150 ms"), "{msg}");
+    assert!(msg.contains("600 ms"), "{msg}");
     let r = c.request(json!({"type": "observe"})).await;
     let ev = &ok_data(&r, "observe")["evaluation"];
     assert_eq!(ev["finished"]["aborted"], true);
