@@ -259,3 +259,57 @@ fn help_lists_the_flags_and_scenes_lists_names() {
         .collect();
     assert_eq!(names, octopus_sim::BUILTIN_SCENES);
 }
+
+#[test]
+fn a_bad_suite_is_a_usage_error_and_the_secret_stays_out_of_messages() {
+    let dir = std::env::temp_dir().join(format!("octopus-cli-suite-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("dir");
+    let suite = dir.join("suite.toml");
+    let log = dir.join("results.jsonl");
+    std::fs::write(
+        &suite,
+        "name = \"s\"\nepisodes = 1\nthink_time_ms = 10\nsecret = \"hush-77\"\n\
+         [[scenes]]\nscene = \"kraken\"\n",
+    )
+    .expect("write");
+    let (suite_arg, log_arg) = (suite.to_str().expect("utf8"), log.to_str().expect("utf8"));
+    let out = octopus()
+        .args([
+            "serve",
+            "--port",
+            "0",
+            "--evaluate",
+            suite_arg,
+            "--results",
+            log_arg,
+        ])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("scenes[0].scene") && err.contains("kraken"),
+        "{err}"
+    );
+    assert!(!err.contains("hush-77"), "{err}");
+    // --evaluate and --results come together.
+    let out = octopus()
+        .args(["serve", "--port", "0", "--evaluate", suite_arg])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    // An empty log has no runs; a missing one is a runtime error.
+    std::fs::write(&log, "").expect("write");
+    let out = octopus()
+        .args(["evaluate-summary", log_arg])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(0));
+    assert!(out.stdout.is_empty());
+    let out = octopus()
+        .args(["evaluate-summary", dir.join("none").to_str().expect("utf8")])
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(1));
+    let _ = std::fs::remove_dir_all(&dir);
+}
