@@ -57,7 +57,8 @@ def test_batched_env_matches_gymnasiums_sync_vector_env(server):
                 autoreset_steps += 1
                 assert mask.all()  # every env has the same time limit
                 np.testing.assert_array_equal(got[1], np.zeros(N))
-                assert [a["episode"] for a in got[4]["autoreset"]] == [autoreset_steps] * N
+                # Gymnasium's vector infos nest dicts: one array per field.
+                assert list(got[4]["autoreset"]["episode"]) == [autoreset_steps] * N
         assert autoreset_steps == 2  # after steps LIMIT and 2 * LIMIT + 1
     finally:
         ours.close()

@@ -162,7 +162,7 @@ async fn next_step_autoreset_follows_gymnasium() {
         .await;
     ok_data(&r, "reset");
 
-    let mut step =
+    let step =
         |k: u64| json!({"type": "step", "data": {"actions": [action(n, 0, k), action(n, 1, k)]}});
     for k in 1..=LIMIT {
         let r = batch.request(step(k)).await;

@@ -162,7 +162,7 @@ fn every_reply_type_matches_the_schema() {
         }),
         ReplyBody::Reset(ResetReply {
             observation: e.observation().to_vec(),
-            info: info.clone(),
+            info,
         }),
         ReplyBody::Step(StepReply {
             observation: e.observation().to_vec(),
@@ -197,7 +197,7 @@ fn every_reply_type_matches_the_schema() {
         }),
         ReplyBody::BatchReset(BatchResetReply {
             observations: vec![e.observation().to_vec(); 2],
-            infos: vec![info.clone(); 2],
+            infos: vec![info; 2],
         }),
         ReplyBody::BatchStep(BatchStepReply {
             observations: vec![e.observation().to_vec(); 2],
