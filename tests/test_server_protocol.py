@@ -36,6 +36,7 @@ def test_hello_describes_the_server(raw):
         "max_targets": 100,
         "max_connections": 64,
         "idle_timeout_s": 300,
+        "max_batch": 256,
     }
 
 
@@ -53,7 +54,8 @@ def test_hello_twice_and_session_ids_differ(server):
 
 def test_hello_limits_follow_flags(start_server):
     srv = start_server("--max-connections", "3", "--idle-timeout", "0", "--max-compartments", "20",
-                       "--max-food", "4", "--max-targets", "5", "--scene", "target")
+                       "--max-food", "4", "--max-targets", "5", "--scene", "target",
+                       "--max-batch", "6")
     with srv.client(timeout=10) as c:
         info = c.hello()
         assert info["limits"] == {
@@ -63,6 +65,7 @@ def test_hello_limits_follow_flags(start_server):
             "max_targets": 5,
             "max_connections": 3,
             "idle_timeout_s": 0,
+            "max_batch": 6,
         }
         assert info["default_scene"] == "target"
         assert c.make()["scene"] == "target"
