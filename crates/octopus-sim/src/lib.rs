@@ -48,6 +48,10 @@ pub mod math;
 pub mod scene;
 pub mod task;
 
+/// The version of this crate, written into recordings so a replay can say which simulation
+/// produced them.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 pub use constants::Constants;
 pub use env::{
     BoxSpace, EndReason, Env, EnvSpec, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo,
