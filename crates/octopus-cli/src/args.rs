@@ -27,6 +27,43 @@ pub enum Command {
     Scenes,
     /// Run a benchmark (build with --release): results on stdout, CSV and SVG in --out.
     Bench(BenchArgs),
+    /// Re-simulate a recording and check every output bit for bit (exit 1 on the first
+    /// mismatch or an unreadable file).
+    Replay(ReplayArgs),
+    /// Draw a recording: an animated GIF, an SVG still, a reward plot, optionally PNG frames.
+    Render(RenderArgs),
+}
+
+/// Flags of `octopus replay`.
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The recording (JSON Lines, as written by `octopus serve --record-dir`).
+    pub file: std::path::PathBuf,
+}
+
+/// Flags of `octopus render`.
+#[derive(Debug, Args)]
+pub struct RenderArgs {
+    /// The recording.
+    pub file: std::path::PathBuf,
+    /// Output directory (created if missing).
+    #[arg(long, default_value = "render")]
+    pub out: std::path::PathBuf,
+    /// Which episode of the recording, from 1.
+    #[arg(long, default_value_t = 1)]
+    pub episode: u64,
+    /// Also write every frame as a PNG.
+    #[arg(long)]
+    pub frames: bool,
+    /// The frame (0 = after the reset) to write as SVG and PNG still; default: the last.
+    #[arg(long)]
+    pub still: Option<usize>,
+    /// Most frames in the animation (the episode is subsampled evenly to fit).
+    #[arg(long, default_value_t = 120)]
+    pub max_gif_frames: usize,
+    /// Frame width in pixels (the height follows the scene's aspect ratio).
+    #[arg(long, default_value_t = 800)]
+    pub width: u32,
 }
 
 /// Flags of `octopus bench`.
@@ -100,6 +137,12 @@ pub struct ServeArgs {
     /// Required to bind an address other than loopback.
     #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
     pub token: Option<String>,
+
+    /// Record every episode of every session into this existing directory,
+    /// one JSON Lines file per episode (names chosen by the server; replay
+    /// with `octopus replay FILE`). Sessions may opt out with `"record": false`.
+    #[arg(long)]
+    pub record_dir: Option<std::path::PathBuf>,
 }
 
 impl ServeArgs {
@@ -121,6 +164,7 @@ impl ServeArgs {
             max_food: self.max_food,
             max_targets: self.max_targets,
             token,
+            record_dir: self.record_dir.clone(),
         })
     }
 }

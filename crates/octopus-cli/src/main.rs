@@ -30,6 +30,61 @@ fn main() -> ExitCode {
         }
         Command::Serve(args) => serve(args),
         Command::Bench(args) => bench(&args),
+        Command::Replay(args) => replay(&args),
+        Command::Render(args) => render(&args),
+    }
+}
+
+/// Replays a recording; exit 0 when identical, 1 on a mismatch or an unreadable file.
+fn replay(args: &args::ReplayArgs) -> ExitCode {
+    use octopus_record::Verdict;
+    let file = match std::fs::File::open(&args.file) {
+        Ok(f) => std::io::BufReader::new(f),
+        Err(e) => {
+            eprintln!("octopus: cannot open {}: {e}", args.file.display());
+            return ExitCode::FAILURE;
+        }
+    };
+    let name = args.file.display();
+    match octopus_record::replay(file, |_, _| {}) {
+        Ok(Verdict::Identical(s)) => {
+            println!(
+                "{name}: OK, {} environment(s), {} episode(s), {} steps replayed bit for bit",
+                s.environments, s.episodes, s.steps
+            );
+            ExitCode::SUCCESS
+        }
+        Ok(Verdict::Mismatch(s, m)) => {
+            println!("{name}: MISMATCH after {} identical steps: {m}", s.steps);
+            ExitCode::FAILURE
+        }
+        Err(e) => {
+            eprintln!("octopus: {name}: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Renders a recording into `--out`.
+fn render(args: &args::RenderArgs) -> ExitCode {
+    let options = octopus_render::RenderOptions {
+        episode: args.episode,
+        frames: args.frames,
+        still: args.still,
+        max_gif_frames: args.max_gif_frames,
+        width: args.width,
+    };
+    match octopus_render::render_file(&args.file, &args.out, &options) {
+        Ok(report) => {
+            for path in &report.files {
+                println!("wrote {}", path.display());
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("octopus: {}: {e}", args.file.display());
+            ExitCode::FAILURE
+        }
     }
 }
 

@@ -15,6 +15,7 @@
 //! - [`session`]: the per-session simulation thread and its handle.
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
+//! - [`record`]: recording episodes into the operator's directory.
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), octopus_server::Error> {
@@ -29,6 +30,7 @@ pub mod connection;
 pub mod error;
 pub mod limits;
 pub mod protocol;
+pub mod record;
 pub mod server;
 pub mod session;
 pub mod shutdown;

@@ -100,6 +100,10 @@ pub struct Config {
     /// Access token every session must present in `hello` before any other
     /// request (default: none, for loopback use).
     pub token: Option<AccessToken>,
+    /// Directory where every episode of every session is recorded (default:
+    /// none, nothing is recorded). Sessions may opt out with `make`'s
+    /// `"record": false`.
+    pub record_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for Config {
@@ -112,6 +116,7 @@ impl Default for Config {
             max_food: DEFAULT_MAX_FOOD,
             max_targets: DEFAULT_MAX_TARGETS,
             token: None,
+            record_dir: None,
         }
     }
 }
@@ -126,6 +131,14 @@ impl Config {
                 self.default_scene,
                 octopus_sim::BUILTIN_SCENES.join(", ")
             ));
+        }
+        if let Some(dir) = &self.record_dir {
+            if !dir.is_dir() {
+                return Err(format!(
+                    "record directory {} does not exist or is not a directory",
+                    dir.display()
+                ));
+            }
         }
         if self.max_connections == 0 {
             return Err("max_connections must be at least 1".to_string());

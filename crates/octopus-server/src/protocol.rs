@@ -243,6 +243,10 @@ pub struct MakeRequest {
     /// Clamp finite out-of-range actions instead of refusing them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clamp_actions: Option<bool>,
+    /// Record this environment's episodes (default: yes when the server has a
+    /// record directory; `true` on a server without one is refused).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub record: Option<bool>,
 }
 
 /// A reset seed: any integer in 0 ..= 2^64 - 1.
@@ -354,6 +358,13 @@ pub struct ResetReply {
     pub observation: Vec<f64>,
     /// Seed and episode number.
     pub info: ResetInfo,
+    /// Name of the file this episode is recorded to (in the server's record
+    /// directory), when it is recorded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<String>,
+    /// Why recording failed, when it did; the reset itself succeeded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_error: Option<String>,
 }
 
 /// `step` reply data.
@@ -370,6 +381,9 @@ pub struct StepReply {
     pub truncated: bool,
     /// Per-step details.
     pub info: StepInfo,
+    /// Why recording this step failed, when it did; the step itself succeeded.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording_error: Option<String>,
 }
 
 /// `observe` reply data.

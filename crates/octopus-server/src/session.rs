@@ -26,6 +26,9 @@ pub struct Session {
     pub env: Option<Env>,
     /// The `clamp_actions` setting of that `make`.
     pub clamp_actions: bool,
+    /// Records the environment's episodes when the server has a record
+    /// directory and the session did not opt out (see [`crate::record`]).
+    pub recorder: Option<crate::record::SessionRecorder>,
 }
 
 impl Session {
@@ -63,6 +66,7 @@ impl SimHandle {
                     config,
                     env: None,
                     clamp_actions: false,
+                    recorder: None,
                 };
                 while let Some(job) = rx.blocking_recv() {
                     // A panic in the simulation is a bug, not client input we
@@ -73,6 +77,7 @@ impl SimHandle {
                         tracing::error!("simulation panicked; environment discarded");
                         session.env = None;
                         session.clamp_actions = false;
+                        session.recorder = None;
                     }
                 }
                 tracing::trace!("simulation thread stopped");

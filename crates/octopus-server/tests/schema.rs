@@ -56,6 +56,7 @@ fn every_request_type_matches_the_schema() {
             scene: Some(SceneRef::Name("food".into())),
             overrides: Some([("pressure".to_string(), 12.0)].into_iter().collect()),
             clamp_actions: Some(true),
+            record: Some(false),
         }),
         Command::Make(MakeRequest {
             scene: Some(SceneRef::Inline(scene_map)),
@@ -142,6 +143,8 @@ fn every_reply_type_matches_the_schema() {
         ReplyBody::Reset(ResetReply {
             observation: e.observation().to_vec(),
             info,
+            recording: Some("session-000001-1-episode-0001.jsonl".into()),
+            recording_error: None,
         }),
         ReplyBody::Step(StepReply {
             observation: e.observation().to_vec(),
@@ -149,6 +152,7 @@ fn every_reply_type_matches_the_schema() {
             terminated: out.terminated,
             truncated: out.truncated,
             info: out.info.clone(),
+            recording_error: Some("recording to x failed".into()),
         }),
         // A non-finite reward is written as null and still valid.
         ReplyBody::Step(StepReply {
@@ -157,6 +161,7 @@ fn every_reply_type_matches_the_schema() {
             terminated: true,
             truncated: false,
             info: out.info,
+            recording_error: None,
         }),
         ReplyBody::Observe(ObserveReply {
             observation: e.observation().to_vec(),

@@ -21,6 +21,7 @@ impl MakeRequest {
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
+                let record_dir = record_dir(self.record, &session.config)?;
                 let scene = build_scene(self.scene, self.overrides.as_ref(), &session.config)?;
                 tracing::info!(
                     scene = %scene.name,
@@ -31,11 +32,30 @@ impl MakeRequest {
                     ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
                 })?;
                 let spec = env.spec().clone();
+                let clamp = self.clamp_actions.unwrap_or(false);
+                session.recorder = record_dir
+                    .map(|dir| crate::record::SessionRecorder::new(dir, session.id, &env, clamp));
                 session.env = Some(env);
-                session.clamp_actions = self.clamp_actions.unwrap_or(false);
+                session.clamp_actions = clamp;
                 Ok(ReplyBody::Make(SpecReply { spec }))
             })
             .await
+    }
+}
+
+/// Where this environment is recorded: the operator's directory unless the
+/// client opted out; asking for a recording on a server that has no record
+/// directory is refused (the client cannot name one).
+fn record_dir(
+    record: Option<bool>,
+    config: &Config,
+) -> Result<Option<&std::path::Path>, ProtoError> {
+    match (record, config.record_dir.as_deref()) {
+        (Some(false), _) | (None, None) => Ok(None),
+        (_, Some(dir)) => Ok(Some(dir)),
+        (Some(true), None) => Err(ProtoError::bad_request(
+            "this server does not record: \"record\": true needs a server started with --record-dir",
+        )),
     }
 }
 

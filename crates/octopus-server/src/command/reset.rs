@@ -18,10 +18,16 @@ impl ResetRequest {
             .call(move |session| {
                 let env = session.env()?;
                 let options = self.options.unwrap_or_default();
-                let info = env.reset(self.seed.map(|s| s.0), &options)?;
+                let seed = self.seed.map(|s| s.0);
+                let info = env.reset(seed, &options)?;
+                let observation = env.observation().to_vec();
+                let (recording, recording_error) =
+                    session.record_reset(seed, &options, info, &observation);
                 Ok(ReplyBody::Reset(ResetReply {
-                    observation: env.observation().to_vec(),
+                    observation,
                     info,
+                    recording,
+                    recording_error,
                 }))
             })
             .await

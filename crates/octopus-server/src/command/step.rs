@@ -26,12 +26,15 @@ impl StepRequest {
                 // the simulation checks in (PROTOCOL.md section 4).
                 let action = to_action(&self.action, expected, clamp)?;
                 let outcome = env.step(&action)?;
+                let observation = env.observation().to_vec();
+                let recording_error = session.record_step(&action, &outcome, &observation);
                 Ok(ReplyBody::Step(StepReply {
-                    observation: env.observation().to_vec(),
+                    observation,
                     reward: outcome.reward,
                     terminated: outcome.terminated,
                     truncated: outcome.truncated,
                     info: outcome.info,
+                    recording_error,
                 }))
             })
             .await
