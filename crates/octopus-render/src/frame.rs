@@ -74,6 +74,12 @@ impl View {
     }
 }
 
+/// The pixel of scene point `p` in a frame of `size` pixels drawn with `bounds` (for tests
+/// and for anything drawn on top of a frame).
+pub fn pixel_of(bounds: Bounds, size: (u32, u32), p: [f64; 2]) -> (i32, i32) {
+    View::new(bounds, size.0, size.1, 1.0).at(p)
+}
+
 type Result<T> = std::result::Result<T, String>;
 
 fn fail<E: std::fmt::Debug>(e: E) -> String {
@@ -265,16 +271,17 @@ fn objects<DB: DrawingBackend>(
             ))
             .map_err(fail)?;
         }
-        let label = if eaten {
-            format!("food {} eaten", k + 1)
+        // Short labels under the piece: food pieces often lie close together.
+        let (label, color) = if eaten {
+            ("eaten".to_string(), &colormap::MUTED)
         } else {
-            format!("food {} (+{reward})", k + 1)
+            (format!("+{reward}"), &colormap::INK)
         };
         let style = v
             .font(12.0, false)
-            .color(&colormap::INK)
-            .pos(Pos::new(HPos::Left, VPos::Center));
-        area.draw(&Text::new(label, (x + r + v.len(4.0) as i32, y), style))
+            .color(color)
+            .pos(Pos::new(HPos::Center, VPos::Top));
+        area.draw(&Text::new(label, (x, y + r + v.len(3.0) as i32), style))
             .map_err(fail)?;
     }
     for (k, &p) in f.targets.iter().enumerate() {
@@ -411,7 +418,7 @@ fn legend<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, v: &View, height: u
     ))
     .map_err(fail)?;
     area.draw(&Text::new(
-        "fill: transverse   edges: dorsal (top), ventral (bottom)",
+        "fill: transverse   edges: dorsal (top), ventral (bottom)   food: reward",
         (x0 + bar_w + v.len(12.0) as i32, y_bar + bar_h / 2),
         small(&colormap::MUTED, Pos::new(HPos::Left, VPos::Center)),
     ))
