@@ -18,6 +18,7 @@
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
 //! - [`evaluate`]: competition evaluation mode (suite, seeds, results log, scores).
+//! - [`record`]: recording episodes into the operator's directory.
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), octopus_server::Error> {
@@ -42,6 +43,7 @@ pub mod fault;
 pub mod legacy;
 pub mod limits;
 pub mod protocol;
+pub mod record;
 pub mod server;
 pub mod session;
 pub mod shutdown;

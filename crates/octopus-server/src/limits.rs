@@ -151,6 +151,10 @@ pub struct Config {
     /// Evaluation mode: every session plays this suite instead of serving
     /// `make`/`reset` (default: none, a normal server).
     pub evaluation: Option<crate::evaluate::EvaluationMode>,
+    /// Directory where every episode of every session is recorded (default:
+    /// none, nothing is recorded). Sessions may opt out with `make`'s
+    /// `"record": false`.
+    pub record_dir: Option<std::path::PathBuf>,
 }
 
 impl Default for Config {
@@ -166,6 +170,7 @@ impl Default for Config {
             max_batch: DEFAULT_MAX_BATCH,
             sim_threads: default_sim_threads(),
             evaluation: None,
+            record_dir: None,
         }
     }
 }
@@ -180,6 +185,14 @@ impl Config {
                 self.default_scene,
                 octopus_sim::BUILTIN_SCENES.join(", ")
             ));
+        }
+        if let Some(dir) = &self.record_dir {
+            if !dir.is_dir() {
+                return Err(format!(
+                    "record directory {} does not exist or is not a directory",
+                    dir.display()
+                ));
+            }
         }
         if self.max_connections == 0 {
             return Err("max_connections must be at least 1".to_string());

@@ -31,6 +31,9 @@ pub struct Session {
     /// The environments made by the last successful `make` with a `count`;
     /// while there is a batch, `env` is `None`.
     pub batch: Option<Batch>,
+    /// Records the environment's episodes when the server has a record
+    /// directory and the session did not opt out (see [`crate::record`]).
+    pub recorder: Option<crate::record::SessionRecorder>,
 }
 
 impl Session {
@@ -78,6 +81,7 @@ impl SimHandle {
                     env: None,
                     clamp_actions: false,
                     batch: None,
+                    recorder: None,
                 };
                 while let Some(job) = rx.blocking_recv() {
                     job(&mut session);

@@ -25,6 +25,7 @@ impl MakeRequest {
         let count = batch_count(self.count, self.autoreset.is_some(), ctx.config)?;
         ctx.sim
             .call(move |session| {
+                let record_dir = record_dir(self.record, &session.config)?;
                 let scene = build_scene(self.scene, self.overrides.as_ref(), &session.config)?;
                 tracing::info!(
                     scene = %scene.name,
@@ -34,6 +35,12 @@ impl MakeRequest {
                 );
                 let clamp = self.clamp_actions.unwrap_or(false);
                 if let Some(count) = count {
+                    if self.record == Some(true) {
+                        return Err(ProtoError::bad_request(
+                            "invalid `make` data: batched sessions are not recorded: \
+                             drop \"record\" or \"count\"",
+                        ));
+                    }
                     let autoreset = self.autoreset.unwrap_or_default();
                     let pool =
                         crate::sim_pool::shared(session.config.sim_threads).map_err(|e| {
@@ -46,6 +53,7 @@ impl MakeRequest {
                     })?;
                     let spec = batch.spec().clone();
                     session.env = None;
+                    session.recorder = None;
                     session.batch = Some(batch);
                     session.clamp_actions = clamp;
                     return Ok(ReplyBody::BatchMake(BatchSpecReply {
@@ -58,6 +66,8 @@ impl MakeRequest {
                     ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
                 })?;
                 let spec = env.spec().clone();
+                session.recorder = record_dir
+                    .map(|dir| crate::record::SessionRecorder::new(dir, session.id, &env, clamp));
                 session.env = Some(env);
                 session.batch = None;
                 session.clamp_actions = clamp;
@@ -96,6 +106,22 @@ fn batch_count(
                 "a batch of {count} environments is more than this server allows ({})",
                 config.max_batch
             ),
+        )),
+    }
+}
+
+/// Where this environment is recorded: the operator's directory unless the
+/// client opted out; asking for a recording on a server that has no record
+/// directory is refused (the client cannot name one).
+fn record_dir(
+    record: Option<bool>,
+    config: &Config,
+) -> Result<Option<&std::path::Path>, ProtoError> {
+    match (record, config.record_dir.as_deref()) {
+        (Some(false), _) | (None, None) => Ok(None),
+        (_, Some(dir)) => Ok(Some(dir)),
+        (Some(true), None) => Err(ProtoError::bad_request(
+            "this server does not record: \"record\": true needs a server started with --record-dir",
         )),
     }
 }

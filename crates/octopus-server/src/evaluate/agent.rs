@@ -254,6 +254,7 @@ impl AgentRun {
                 terminated: outcome.terminated,
                 truncated: outcome.truncated,
                 info: outcome.info,
+                recording_error: None,
             },
             evaluation: self.status(finished),
         }))
