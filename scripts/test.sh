@@ -16,6 +16,9 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test (workspace)"
 cargo test --workspace
 
+step "fuzz: each cargo-fuzz target for 20 s from the example corpus (docs/FUZZING.md)"
+./scripts/fuzz.sh --seconds 20
+
 step "release-mode determinism and legacy agreement"
 cargo test --release -p octopus-sim --test env --test legacy_agreement
 

@@ -33,10 +33,17 @@ pub fn check(line: &str) {
             let again = Request::parse(&text)
                 .unwrap_or_else(|e| panic!("re-parsing {text} failed: {e:?} (from {line:?})"));
             let text_again = serde_json::to_string(&again).expect("serializes");
-            assert_eq!(text, text_again, "request does not round-trip (from {line:?})");
+            assert_eq!(
+                text, text_again,
+                "request does not round-trip (from {line:?})"
+            );
         }
         Err(e) => {
-            assert_ne!(e.error.code, ErrorCode::Internal, "parse says internal: {e:?}");
+            assert_ne!(
+                e.error.code,
+                ErrorCode::Internal,
+                "parse says internal: {e:?}"
+            );
             let line_out = Reply::error(e.id, e.error).to_line();
             let obj = reply::check_line(&line_out);
             reply::check_id(&obj, expected.as_ref(), line);

@@ -62,6 +62,11 @@ pub fn error_code(reply: &Map<String, Value>) -> Option<&str> {
     reply.get("error")?.get("code")?.as_str()
 }
 
+/// Longest string id that must be echoed. The robustness work of issue 6 refuses longer ids
+/// with `too_large` and no id (a reply must not carry a client-chosen megabyte); either
+/// behaviour is accepted past this length, so the checks hold before and after that change.
+pub const MAX_ECHOED_ID_BYTES: usize = 256;
+
 /// The id the reply to `line` must echo, worked out from the raw line: the `id` member of a
 /// JSON object when it is a string, a number or null; otherwise none (PROTOCOL.md: a reply to
 /// a request whose id cannot be read has no id).
@@ -77,6 +82,14 @@ pub fn expected_id(line: &str) -> Option<Value> {
 
 /// Asserts that the reply echoes `expected` (or has no `id` when there is none).
 pub fn check_id(reply: &Map<String, Value>, expected: Option<&Value>, request: &str) {
+    if let Some(Value::String(id)) = expected {
+        if id.len() > MAX_ECHOED_ID_BYTES
+            && reply.get("id").is_none()
+            && error_code(reply) == Some("too_large")
+        {
+            return;
+        }
+    }
     assert_eq!(
         reply.get("id"),
         expected,

@@ -97,7 +97,10 @@ async fn request(ctx: &Context<'_>, line: &str) -> bool {
                 Err(e) => {
                     assert_ne!(e.code, ErrorCode::Internal, "{line:?} -> {e:?}");
                     let after = snapshot(ctx.sim).await;
-                    assert_eq!(before, after, "a refused {kind} changed the session: {line:?}");
+                    assert_eq!(
+                        before, after,
+                        "a refused {kind} changed the session: {line:?}"
+                    );
                     Reply::error(id, e)
                 }
             };
@@ -106,9 +109,17 @@ async fn request(ctx: &Context<'_>, line: &str) -> bool {
     };
     let obj = reply::check_line(&out.to_line());
     reply::check_id(&obj, expected_id.as_ref(), line);
-    assert_ne!(reply::error_code(&obj), Some("internal"), "{line:?} -> {obj:?}");
+    assert_ne!(
+        reply::error_code(&obj),
+        Some("internal"),
+        "{line:?} -> {obj:?}"
+    );
     if let (Some(kind), Some(ty)) = (kind, obj.get("type")) {
-        assert_eq!(ty.as_str(), Some(kind), "reply type differs from the request's");
+        assert_eq!(
+            ty.as_str(),
+            Some(kind),
+            "reply type differs from the request's"
+        );
     }
     keep_open
 }
