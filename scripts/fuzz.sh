@@ -49,8 +49,8 @@ for t in "${targets[@]}"; do
     exit 1
   fi
   # The last status line carries libFuzzer's coverage (cov), features (ft) and corpus size.
-  done_line=$(grep -E '^#[0-9]+ +DONE' "$log" | tail -n 1)
+  final=$(sed -n 's/^#[0-9]*[[:space:]]*DONE[[:space:]]*//p' "$log" | tail -n 1)
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log")
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log")
-  echo "fuzz $t ok: ${execs} executions (${rate}/s); ${done_line#*DONE }"
+  echo "fuzz $t ok: ${execs} executions (${rate}/s); ${final}"
 done
