@@ -463,11 +463,16 @@ async fn sequential(setup: Option<(&'static str, u64)>, mut ops: Vec<Op>) {
 /// Sends the whole sequence in one burst, cut into random chunks, then reads exactly one reply
 /// per line, in order (the server pipelines). A final `close` must be answered and end the
 /// stream.
-async fn pipelined(ops: Vec<Op>, cuts: Vec<usize>) {
+async fn pipelined(setup: Option<u64>, mut ops: Vec<Op>, cuts: Vec<usize>) {
     let schema = load_schema("reply.schema.json");
     let mut client = Client::connect(server().1).await;
-    // The burst cannot react to replies, so guess a common action size; wrong guesses are
-    // just more bad_action lines.
+    // The burst cannot react to replies: most cases start on `target`, whose action size is
+    // the guess below; after another `make` the wrong sizes are just more bad_action lines.
+    if let Some(seed) = setup {
+        let make = json_op("make", Some(json!({ "scene": "target" })));
+        let reset = json_op("reset", Some(json!({ "seed": seed })));
+        ops.splice(0..0, [make, reset]);
+    }
     let tracker = Tracker {
         action_len: Some(30),
         last_state: None,
@@ -522,9 +527,10 @@ proptest! {
 
     #[test]
     fn every_pipelined_line_gets_one_reply_in_order(
+        setup in prop::option::weighted(0.8, any::<u64>()),
         ops in prop::collection::vec(op(), 1..24),
         cuts in prop::collection::vec(1usize..400, 0..8),
     ) {
-        run(pipelined(ops, cuts));
+        run(pipelined(setup, ops, cuts));
     }
 }
