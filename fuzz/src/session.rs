@@ -3,7 +3,7 @@
 
 use crate::reply;
 use octopus_server::command::Context;
-use octopus_server::protocol::{Reply, Request};
+use octopus_server::protocol::{Reply, ReplyBody, Request, SpecReply};
 use octopus_server::session::SimHandle;
 use octopus_server::{Config, ErrorCode};
 use std::sync::{Arc, OnceLock};
@@ -12,6 +12,12 @@ use tokio::runtime::Runtime;
 /// Most request lines run per case; the rest of a longer input is ignored, so one case costs
 /// at most this many simulation calls.
 pub const MAX_REQUESTS: usize = 48;
+
+/// Most integrator steps per action a case goes on with. After a `make` of a scene that asks
+/// for more, the case ends: one `step` of such a scene can take seconds (the server's own cap is
+/// the business of the limits work of issue 6), and a slow execution would be reported as a
+/// timeout instead of finding bugs.
+pub const MAX_STEPS_PER_ACTION: u32 = 1000;
 
 /// The limits the fuzzed sessions run under. Small scenes keep executions fast while the
 /// built-in `food` (12 compartments) and `target` (10) still fit, and `arm-N` and inline
@@ -83,17 +89,23 @@ pub fn run(data: &[u8]) {
     });
 }
 
-/// Runs one line as the handler does and checks its reply. Returns false after `close`.
+/// Runs one line as the handler does and checks its reply. Returns false when the case
+/// ends: after `close`, or after a `make` of a scene over [`MAX_STEPS_PER_ACTION`].
 async fn request(ctx: &Context<'_>, line: &str) -> bool {
     let expected_id = reply::expected_id(line);
     let (out, kind, keep_open) = match Request::parse(line) {
         Err(e) => (Reply::error(e.id, e.error), None, true),
         Ok(Request { id, command }) => {
             let kind = command.name();
-            let keep_open = !command.closes_connection();
+            let mut keep_open = !command.closes_connection();
             let before = snapshot(ctx.sim).await;
             let out = match command.apply(ctx).await {
-                Ok(body) => Reply::ok(id, body),
+                Ok(body) => {
+                    if let ReplyBody::Make(SpecReply { spec }) = &body {
+                        keep_open &= spec.steps_per_action <= MAX_STEPS_PER_ACTION;
+                    }
+                    Reply::ok(id, body)
+                }
                 Err(e) => {
                     assert_ne!(e.code, ErrorCode::Internal, "{line:?} -> {e:?}");
                     let after = snapshot(ctx.sim).await;
