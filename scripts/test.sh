@@ -19,6 +19,9 @@ cargo test --workspace
 step "panic containment (test-only fault-injection feature, debug build)"
 cargo test -p octopus-server --features fault-injection --test panic
 
+step "fuzz: each cargo-fuzz target for 20 s from the example corpus (docs/FUZZING.md)"
+./scripts/fuzz.sh --seconds 20
+
 step "release-mode determinism and legacy agreement"
 cargo test --release -p octopus-sim --test env --test legacy_agreement
 
