@@ -5,14 +5,16 @@
 //! ```text
 //! cargo build --release -p octopus-cli
 //! cargo run --release -p octopus-server --example bench_batch -- \
-//!     --bin target/release/octopus --threads 1,2 --counts 1,8,64 --seconds 5
+//!     --bin target/release/octopus --threads 1,2 --counts 1,8,64 --seconds 2 --rounds 5
 //! ```
 //!
-//! For each thread count it starts `BIN serve --port 0 --sim-threads T`, and
-//! for each N it makes a batch of the scene (`food`), resets it, then sends
-//! batched `step`s of fixed random actions for `--seconds` (after a warm-up),
-//! one request in flight at a time like an agent would (`--depth 2` keeps two
-//! in flight). The client is Rust with the request line prepared once, so the
+//! It starts one `BIN serve --port 0 --sim-threads T` per thread count and,
+//! `--rounds` times over, for each N and each server in turn (interleaved, so
+//! that a change in the machine's load hits every cell alike), makes a batch
+//! of the scene (`food`), resets it, then sends batched `step`s of fixed
+//! random actions for `--seconds` (after a warm-up); each cell reports the
+//! best round. One request is in flight at a time, as for an agent
+//! (`--depth 2` keeps two in flight). The client is Rust with the request line prepared once, so the
 //! figures measure the server: parse, validate, step, build and write the
 //! reply. Steps that `next_step` autoreset spent resetting are not counted,
 //! as in Gymnasium's `benchmark_vector_step`. Prints a Markdown table.
@@ -31,6 +33,7 @@ struct Args {
     seconds: f64,
     scene: String,
     depth: usize,
+    rounds: usize,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -41,6 +44,7 @@ fn parse_args() -> Result<Args, String> {
         seconds: 5.0,
         scene: "food".into(),
         depth: 1,
+        rounds: 3,
     };
     let list = |v: &str| -> Result<Vec<usize>, String> {
         v.split(',')
@@ -57,6 +61,7 @@ fn parse_args() -> Result<Args, String> {
             "--seconds" => args.seconds = value.parse().map_err(|e| format!("{e}"))?,
             "--scene" => args.scene = value,
             "--depth" => args.depth = value.parse().map_err(|e| format!("{e}"))?,
+            "--rounds" => args.rounds = value.parse().map_err(|e| format!("{e}"))?,
             other => return Err(format!("unknown flag {other}")),
         }
     }
@@ -224,24 +229,32 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let mut table = vec![vec![0.0; args.threads.len()]; args.counts.len()];
-    for (t, &threads) in args.threads.iter().enumerate() {
-        let server = match Server::start(&args.bin, threads) {
-            Ok(s) => s,
+    let mut servers = Vec::new();
+    for &threads in &args.threads {
+        match Server::start(&args.bin, threads) {
+            Ok(s) => servers.push(s),
             Err(e) => {
                 eprintln!("bench_batch: {e}");
                 std::process::exit(1);
             }
-        };
+        }
+    }
+    let mut table = vec![vec![0.0f64; args.threads.len()]; args.counts.len()];
+    for round in 0..args.rounds {
         for (k, &count) in args.counts.iter().enumerate() {
-            match measure(&server.addr, &args.scene, count, args.seconds, args.depth) {
-                Ok(rate) => {
-                    eprintln!("threads {threads}, N {count}: {rate:.0} env-steps/s");
-                    table[k][t] = rate;
-                }
-                Err(e) => {
-                    eprintln!("bench_batch: threads {threads}, N {count}: {e}");
-                    std::process::exit(1);
+            for (t, server) in servers.iter().enumerate() {
+                let threads = args.threads[t];
+                match measure(&server.addr, &args.scene, count, args.seconds, args.depth) {
+                    Ok(rate) => {
+                        eprintln!(
+                            "round {round}, threads {threads}, N {count}: {rate:.0} env-steps/s"
+                        );
+                        table[k][t] = table[k][t].max(rate);
+                    }
+                    Err(e) => {
+                        eprintln!("bench_batch: threads {threads}, N {count}: {e}");
+                        std::process::exit(1);
+                    }
                 }
             }
         }
