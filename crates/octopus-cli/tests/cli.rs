@@ -127,6 +127,10 @@ fn flags_reach_the_server() {
         "7",
         "--max-targets",
         "8",
+        "--max-batch",
+        "5",
+        "--sim-threads",
+        "1",
     ]);
     let (mut r, mut w) = served.connect();
     let d = request(
@@ -139,8 +143,20 @@ fn flags_reach_the_server() {
     assert_eq!(
         d["limits"],
         json!({"max_line_bytes": 1048576, "max_compartments": 50, "max_food": 7,
-               "max_targets": 8, "max_connections": 3, "idle_timeout_s": 0})
+               "max_targets": 8, "max_connections": 3, "idle_timeout_s": 0, "max_batch": 5})
     );
+    let over = request(
+        &mut r,
+        &mut w,
+        json!({"type": "make", "data": {"count": 6}}),
+    );
+    assert_eq!(over["error"]["code"], "too_large", "{over}");
+    let made = request(
+        &mut r,
+        &mut w,
+        json!({"type": "make", "data": {"count": 5}}),
+    );
+    assert_eq!(made["data"]["count"], 5, "{made}");
     let spec = request(&mut r, &mut w, json!({"type": "make"}))["data"]["spec"].clone();
     assert_eq!(spec["scene"], "target");
     served.signal("-TERM");
