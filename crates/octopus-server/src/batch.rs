@@ -5,14 +5,15 @@
 //! request first, and [`Batch`] checks every environment's episode before
 //! touching any, so an error reply leaves every environment as it was.
 //! The environments of one step run in parallel on the shared
-//! [`crate::sim_pool`]; each builds its own part of the reply there too, so
-//! copying observations out is not left to one thread.
+//! [`crate::sim_pool`]; each also writes its observation as JSON there, so
+//! serialising the bulk of the reply is not left to one thread.
 
 use crate::error::{ErrorCode, ProtoError};
-use crate::protocol::{AutoresetMode, BatchStepInfo, BatchStepReply};
+use crate::protocol::{encode_observation, AutoresetMode, BatchStepInfo, BatchStepReply};
 use octopus_sim::{Env, EnvSpec, EpisodeStatus, ResetInfo, ResetOptions, Scene, StepInfo};
 use rayon::prelude::*;
 use rayon::ThreadPool;
+use serde_json::value::RawValue;
 use std::sync::Arc;
 
 /// The environments of a batched session.
@@ -25,7 +26,16 @@ pub struct Batch {
 }
 
 /// What one environment contributes to a batched `step` reply.
-type EnvStep = Result<(Vec<f64>, f64, bool, bool, BatchStepInfo), octopus_sim::EnvError>;
+type EnvStep = Result<(Box<RawValue>, f64, bool, bool, BatchStepInfo), StepError>;
+
+/// Why one environment's part of a step failed (a bug: see [`Batch::run`]).
+#[derive(Debug, thiserror::Error)]
+enum StepError {
+    #[error("{0}")]
+    Env(#[from] octopus_sim::EnvError),
+    #[error("{}", .0.message)]
+    Encode(ProtoError),
+}
 
 impl Batch {
     /// `count` (at least 1) fresh environments of `scene`.
@@ -202,7 +212,7 @@ fn step_one(env: &mut Env, action: &[f64]) -> EnvStep {
             },
             autoreset: Some(reset),
         };
-        return Ok((env.observation().to_vec(), 0.0, false, false, info));
+        return Ok((observation(env)?, 0.0, false, false, info));
     }
     let out = env.step(action)?;
     let info = BatchStepInfo {
@@ -210,10 +220,16 @@ fn step_one(env: &mut Env, action: &[f64]) -> EnvStep {
         autoreset: None,
     };
     Ok((
-        env.observation().to_vec(),
+        observation(env)?,
         out.reward,
         out.terminated,
         out.truncated,
         info,
     ))
+}
+
+/// The environment's observation, written as JSON on the worker that
+/// stepped it.
+fn observation(env: &Env) -> Result<Box<RawValue>, StepError> {
+    encode_observation(env.observation()).map_err(StepError::Encode)
 }

@@ -10,6 +10,7 @@ use crate::command::Command;
 use crate::error::{ErrorCode, ProtoError};
 use octopus_sim::{EnvSpec, EnvState, ResetInfo, ResetOptions, StepInfo};
 use serde::{Deserialize, Serialize, Serializer};
+use serde_json::value::RawValue;
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
 
@@ -462,8 +463,14 @@ pub struct BatchStepInfo {
 /// `step` reply data of a batch: element `i` belongs to environment `i`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchStepReply {
-    /// Observations after the step (or the reset).
-    pub observations: Vec<Vec<f64>>,
+    /// Observations after the step (or the reset), each already written as
+    /// a JSON array of numbers (see [`encode_observation`]).
+    ///
+    /// NOTE: written by each environment's worker while the batch steps in
+    /// parallel; serialising 64 observations here, on one thread after the
+    /// step, took about a tenth of a round trip and capped the speed-up of a
+    /// second simulation thread (BENCHMARKS.md, "Batched stepping").
+    pub observations: Vec<Box<RawValue>>,
     /// Rewards; 0 for an environment reset by this step; non-finite as `null`.
     #[serde(serialize_with = "all_finite_or_null")]
     pub rewards: Vec<f64>,
@@ -617,6 +624,14 @@ fn finite_or_null<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
     } else {
         s.serialize_none()
     }
+}
+
+/// An observation as a JSON array, written by serde_json exactly as it
+/// writes a `Vec<f64>` (a non-finite value, which the simulation never
+/// produces, as `null`).
+pub fn encode_observation(observation: &[f64]) -> Result<Box<RawValue>, ProtoError> {
+    serde_json::value::to_raw_value(observation)
+        .map_err(|e| ProtoError::internal(format!("cannot serialize an observation: {e}")))
 }
 
 /// [`finite_or_null`] for every element.

@@ -7,9 +7,9 @@ mod common;
 use common::{assert_valid, half_action, load_schema, ok_data, TestServer};
 use octopus_server::command::Command;
 use octopus_server::protocol::{
-    AutoresetMode, BatchObserveReply, BatchResetReply, BatchResetRequest, BatchSpecReply,
-    BatchStepInfo, BatchStepReply, BatchStepRequest, Empty, HelloRequest, Id, MakeRequest,
-    ObserveReply, Reply, ReplyBody, Request, ResetReply, ResetRequest, SceneRef, Seed,
+    encode_observation, AutoresetMode, BatchObserveReply, BatchResetReply, BatchResetRequest,
+    BatchSpecReply, BatchStepInfo, BatchStepReply, BatchStepRequest, Empty, HelloRequest, Id,
+    MakeRequest, ObserveReply, Reply, ReplyBody, Request, ResetReply, ResetRequest, SceneRef, Seed,
     SetStateRequest, SpecReply, StateReply, StepReply, StepRequest,
 };
 use octopus_server::{ErrorCode, ProtoError};
@@ -200,7 +200,7 @@ fn every_reply_type_matches_the_schema() {
             infos: vec![info; 2],
         }),
         ReplyBody::BatchStep(BatchStepReply {
-            observations: vec![e.observation().to_vec(); 2],
+            observations: vec![encode_observation(e.observation()).expect("encode"); 2],
             rewards: vec![out.reward, f64::NAN],
             terminated: vec![false, true],
             truncated: vec![false, false],
