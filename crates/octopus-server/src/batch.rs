@@ -117,6 +117,13 @@ impl Batch {
     /// instead and its action ignored.
     pub fn step(&mut self, actions: &[f64]) -> Result<BatchStepReply, ProtoError> {
         let a = self.spec().action_space.shape.iter().product::<usize>();
+        if actions.len() != a * self.envs.len() {
+            return Err(ProtoError::internal(format!(
+                "a batch step got {} action values for {} environments of {a}",
+                actions.len(),
+                self.envs.len()
+            )));
+        }
         for (i, env) in self.envs.iter().enumerate() {
             match (env.status(), self.autoreset) {
                 (EpisodeStatus::Running, _) | (EpisodeStatus::Over, AutoresetMode::NextStep) => {}
