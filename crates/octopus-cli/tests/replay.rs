@@ -28,7 +28,8 @@ fn recording() -> String {
 }
 
 fn write(name: &str, text: &str) -> PathBuf {
-    let path = std::env::temp_dir().join(format!("octopus-cli-{name}-{}.jsonl", std::process::id()));
+    let path =
+        std::env::temp_dir().join(format!("octopus-cli-{name}-{}.jsonl", std::process::id()));
     std::fs::write(&path, text).unwrap();
     path
 }
@@ -43,7 +44,10 @@ fn a_recording_replays_ok() {
     let out = octopus(&["replay", path.to_str().unwrap()]);
     assert!(out.status.success(), "{}", text(&out.stderr));
     let stdout = text(&out.stdout);
-    assert!(stdout.contains(": OK, 1 environment(s), 1 episode(s), 6 steps replayed bit for bit"), "{stdout}");
+    assert!(
+        stdout.contains(": OK, 1 environment(s), 1 episode(s), 6 steps replayed bit for bit"),
+        "{stdout}"
+    );
     let _ = std::fs::remove_file(path);
 }
 
@@ -60,7 +64,12 @@ fn one_ulp_off_fails_at_that_step_and_index() {
     let out = octopus(&["replay", path.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     let stdout = text(&out.stdout);
-    assert!(stdout.contains("MISMATCH after 3 identical steps: line 6, episode 1, step 4: observation[10] differs"), "{stdout}");
+    assert!(
+        stdout.contains(
+            "MISMATCH after 3 identical steps: line 6, episode 1, step 4: observation[10] differs"
+        ),
+        "{stdout}"
+    );
     let bits = format!("{:#018x}", x.to_bits());
     assert!(stdout.contains(&bits), "{stdout} lacks {bits}");
     let _ = std::fs::remove_file(path);
@@ -73,7 +82,10 @@ fn a_cut_or_missing_file_is_a_clear_error() {
     let out = octopus(&["replay", path.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(1));
     let stderr = text(&out.stderr);
-    assert!(stderr.contains("not a recording line (truncated or garbled?)"), "{stderr}");
+    assert!(
+        stderr.contains("not a recording line (truncated or garbled?)"),
+        "{stderr}"
+    );
     let _ = std::fs::remove_file(path);
 
     let out = octopus(&["replay", "/nonexistent/rec.jsonl"]);
@@ -94,9 +106,19 @@ fn render_writes_the_animation_the_still_and_the_plot() {
         "320",
     ]);
     assert!(out.status.success(), "{}", text(&out.stderr));
-    for f in ["episode.gif", "still.svg", "still.png", "reward.png", "reward.svg"] {
+    for f in [
+        "episode.gif",
+        "still.svg",
+        "still.png",
+        "reward.png",
+        "reward.svg",
+    ] {
         let p = out_dir.join(f);
-        assert!(std::fs::metadata(&p).is_ok_and(|m| m.len() > 100), "{}", p.display());
+        assert!(
+            std::fs::metadata(&p).is_ok_and(|m| m.len() > 100),
+            "{}",
+            p.display()
+        );
         assert!(text(&out.stdout).contains(&format!("wrote {}", p.display())));
     }
     let out = octopus(&["render", path.to_str().unwrap(), "--episode", "3"]);

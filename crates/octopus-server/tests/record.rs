@@ -26,15 +26,16 @@ fn recording_config(dir: &Path) -> Config {
 }
 
 /// Replays `path` once the session has let go of it (the last flush happens when the
-/// session thread drops its recorder, just after the connection closes).
-fn replay_when_complete(path: &Path, steps: u64) -> Verdict {
+/// session thread drops its recorder, just after the connection closes). Waits without
+/// blocking: the server runs on the test's runtime.
+async fn replay_when_complete(path: &Path, steps: u64) -> Verdict {
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         let text = std::fs::read(path).unwrap_or_default();
         let verdict = replay(text.as_slice(), |_, _| {});
         match verdict {
             Ok(Verdict::Identical(s)) if s.steps == steps => return verdict.unwrap(),
-            _ if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            _ if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(50)).await,
             other => panic!("{} did not replay {steps} steps: {other:?}", path.display()),
         }
     }
@@ -49,7 +50,9 @@ async fn every_episode_is_recorded_to_a_server_named_file_that_replays() {
         .request(json!({"id": 1, "type": "make", "data": {"scene": "food", "clamp_actions": true}}))
         .await;
     let spec = ok_data(&made, "make")["spec"].clone();
-    let reply = c.request(json!({"id": 2, "type": "reset", "data": {"seed": 3}})).await;
+    let reply = c
+        .request(json!({"id": 2, "type": "reset", "data": {"seed": 3}}))
+        .await;
     let first = ok_data(&reply, "reset")["recording"]
         .as_str()
         .expect("the reset reply names the file")
@@ -59,7 +62,9 @@ async fn every_episode_is_recorded_to_a_server_named_file_that_replays() {
     let mut wild = vec![json!(1.5); n];
     wild[0] = json!(-3.0);
     for _ in 0..4 {
-        let r = c.request(json!({"type": "step", "data": {"action": wild}})).await;
+        let r = c
+            .request(json!({"type": "step", "data": {"action": wild}}))
+            .await;
         assert!(ok_data(&r, "step").get("recording_error").is_none(), "{r}");
     }
     c.request(json!({"type": "step", "data": {"action": half_action(&spec)}}))
@@ -67,7 +72,10 @@ async fn every_episode_is_recorded_to_a_server_named_file_that_replays() {
     let reply = c
         .request(json!({"type": "reset", "data": {"options": {"base_angle": 0.1}}}))
         .await;
-    let second = ok_data(&reply, "reset")["recording"].as_str().unwrap().to_string();
+    let second = ok_data(&reply, "reset")["recording"]
+        .as_str()
+        .unwrap()
+        .to_string();
     assert_ne!(first, second);
     for _ in 0..3 {
         c.request(json!({"type": "step", "data": {"action": half_action(&spec)}}))
@@ -76,23 +84,29 @@ async fn every_episode_is_recorded_to_a_server_named_file_that_replays() {
     c.request(json!({"type": "close"})).await;
 
     for name in [&first, &second] {
-        assert!(name.starts_with("session-") && name.ends_with(".jsonl"), "{name}");
+        assert!(
+            name.starts_with("session-") && name.ends_with(".jsonl"),
+            "{name}"
+        );
         assert!(!name.contains('/') && !name.contains(".."), "{name}");
     }
     assert_eq!(
-        replay_when_complete(&dir.join(&first), 5),
+        replay_when_complete(&dir.join(&first), 5).await,
         Verdict::Identical(octopus_record::Summary {
             environments: 1,
             episodes: 1,
             steps: 5
         })
     );
-    replay_when_complete(&dir.join(&second), 3);
+    replay_when_complete(&dir.join(&second), 3).await;
     let text = std::fs::read_to_string(dir.join(&first)).unwrap();
     let step: Value = serde_json::from_str(text.lines().nth(2).unwrap()).unwrap();
     assert_eq!(step["action"][0], json!(0.0), "clamped from -3");
     assert_eq!(step["action"][1], json!(1.0), "clamped from 1.5");
-    let mut files: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let mut files: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
     files.sort();
     assert_eq!(files.len(), 2, "{files:?}");
     server.shutdown().await;
@@ -104,21 +118,32 @@ async fn clients_may_opt_out_but_not_in_without_a_directory() {
     let dir = temp_dir("optout");
     let server = TestServer::start(recording_config(&dir)).await;
     let mut c = server.connect().await;
-    c.request(json!({"type": "make", "data": {"record": false}})).await;
-    let reply = c.request(json!({"type": "reset", "data": {"seed": 1}})).await;
-    assert!(ok_data(&reply, "reset").get("recording").is_none(), "{reply}");
+    c.request(json!({"type": "make", "data": {"record": false}}))
+        .await;
+    let reply = c
+        .request(json!({"type": "reset", "data": {"seed": 1}}))
+        .await;
+    assert!(
+        ok_data(&reply, "reset").get("recording").is_none(),
+        "{reply}"
+    );
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
     server.shutdown().await;
     let _ = std::fs::remove_dir_all(&dir);
 
     let server = TestServer::start(Config::default()).await;
     let mut c = server.connect().await;
-    let reply = c.request(json!({"type": "make", "data": {"record": true}})).await;
+    let reply = c
+        .request(json!({"type": "make", "data": {"record": true}}))
+        .await;
     let msg = err_code(&reply, "bad_request");
     assert!(msg.contains("--record-dir"), "{msg}");
     c.request(json!({"type": "make"})).await;
     let reply = c.request(json!({"type": "reset"})).await;
-    assert!(ok_data(&reply, "reset").get("recording").is_none(), "{reply}");
+    assert!(
+        ok_data(&reply, "reset").get("recording").is_none(),
+        "{reply}"
+    );
     server.shutdown().await;
 }
 
@@ -127,14 +152,21 @@ async fn a_recording_failure_is_reported_and_the_session_goes_on() {
     let dir = temp_dir("failure");
     let server = TestServer::start(recording_config(&dir)).await;
     let mut c = server.connect().await;
-    let made = c.request(json!({"type": "make", "data": {"scene": "target"}})).await;
+    let made = c
+        .request(json!({"type": "make", "data": {"scene": "target"}}))
+        .await;
     let spec = ok_data(&made, "make")["spec"].clone();
     std::fs::remove_dir_all(&dir).unwrap();
-    let reply = c.request(json!({"type": "reset", "data": {"seed": 1}})).await;
+    let reply = c
+        .request(json!({"type": "reset", "data": {"seed": 1}}))
+        .await;
     let data = ok_data(&reply, "reset");
     assert!(data.get("recording").is_none(), "{reply}");
     let err = data["recording_error"].as_str().expect("recording_error");
-    assert!(err.contains("recording to session-") && err.contains("failed"), "{err}");
+    assert!(
+        err.contains("recording to session-") && err.contains("failed"),
+        "{err}"
+    );
     let step = c
         .request(json!({"type": "step", "data": {"action": half_action(&spec)}}))
         .await;
