@@ -5,7 +5,7 @@
 //! A recording is JSON Lines: a header with the full scene as used (after overrides), the
 //! integrator and the clamp setting; then per episode a `reset` line (seed, options, the
 //! observation) and one `step` line per action (the action as the env received it and every
-//! output: observation, reward, terminated, truncated, info). [`replay`] rebuilds the env
+//! output: observation, reward, terminated, truncated, info). [`replay()`] rebuilds the env
 //! from the header, re-applies every action and compares every output with
 //! [`f64::to_bits`].
 //!
@@ -14,7 +14,7 @@
 //! and the renderer (which re-simulates to draw) all depend on this one small unit.
 //!
 //! # Layout
-//! - [`format`]: the line types and the format version.
+//! - [`format`](mod@format): the line types and the format version.
 //! - [`writer`]: [`Recorder`], on any `io::Write`.
 //! - [`reader`]: [`Reader`], on any `io::BufRead`.
 //! - [`replay`](mod@replay): [`replay()`] and its [`Verdict`].
