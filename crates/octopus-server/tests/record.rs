@@ -26,15 +26,16 @@ fn recording_config(dir: &Path) -> Config {
 }
 
 /// Replays `path` once the session has let go of it (the last flush happens when the
-/// session thread drops its recorder, just after the connection closes).
-fn replay_when_complete(path: &Path, steps: u64) -> Verdict {
+/// session thread drops its recorder, just after the connection closes). Waits without
+/// blocking: the server runs on the test's runtime.
+async fn replay_when_complete(path: &Path, steps: u64) -> Verdict {
     let deadline = Instant::now() + Duration::from_secs(10);
     loop {
         let text = std::fs::read(path).unwrap_or_default();
         let verdict = replay(text.as_slice(), |_, _| {});
         match verdict {
             Ok(Verdict::Identical(s)) if s.steps == steps => return verdict.unwrap(),
-            _ if Instant::now() < deadline => std::thread::sleep(Duration::from_millis(50)),
+            _ if Instant::now() < deadline => tokio::time::sleep(Duration::from_millis(50)).await,
             other => panic!("{} did not replay {steps} steps: {other:?}", path.display()),
         }
     }
@@ -90,14 +91,14 @@ async fn every_episode_is_recorded_to_a_server_named_file_that_replays() {
         assert!(!name.contains('/') && !name.contains(".."), "{name}");
     }
     assert_eq!(
-        replay_when_complete(&dir.join(&first), 5),
+        replay_when_complete(&dir.join(&first), 5).await,
         Verdict::Identical(octopus_record::Summary {
             environments: 1,
             episodes: 1,
             steps: 5
         })
     );
-    replay_when_complete(&dir.join(&second), 3);
+    replay_when_complete(&dir.join(&second), 3).await;
     let text = std::fs::read_to_string(dir.join(&first)).unwrap();
     let step: Value = serde_json::from_str(text.lines().nth(2).unwrap()).unwrap();
     assert_eq!(step["action"][0], json!(0.0), "clamped from -3");
