@@ -24,7 +24,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Serve the simulation over TCP (line-delimited JSON, protocol v1).
-    Serve(ServeArgs),
+    Serve(Box<ServeArgs>),
     /// List the built-in scene names, one per line.
     Scenes,
     /// Run a benchmark (build with --release): results on stdout, CSV and SVG in --out.
@@ -286,7 +286,7 @@ mod tests {
     fn serve(args: &[&str]) -> ServeArgs {
         let cli = Cli::try_parse_from([&["octopus", "serve"], args].concat()).expect("parses");
         match cli.command {
-            Command::Serve(a) => a,
+            Command::Serve(a) => *a,
             other => panic!("not serve: {other:?}"),
         }
     }

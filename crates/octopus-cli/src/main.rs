@@ -28,7 +28,7 @@ fn main() -> ExitCode {
             }
             ExitCode::SUCCESS
         }
-        Command::Serve(args) => serve(args),
+        Command::Serve(args) => serve(*args),
         Command::Bench(args) => bench(&args),
         Command::EvaluateSummary(args) => evaluate_summary(&args.log),
         Command::Replay(args) => replay(&args),
