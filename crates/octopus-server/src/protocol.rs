@@ -38,6 +38,10 @@ pub const CAPABILITIES: &[&str] = &[
     "batch",
 ];
 
+/// The capability a server started with `--record-dir` adds to [`CAPABILITIES`]
+/// (PROTOCOL.md 4.11): its sessions are recorded unless they opt out.
+pub const RECORD_CAPABILITY: &str = "record";
+
 /// The top-level fields a request may have.
 const ENVELOPE_FIELDS: &[&str] = &["id", "type", "data"];
 

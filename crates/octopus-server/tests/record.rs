@@ -118,6 +118,14 @@ async fn clients_may_opt_out_but_not_in_without_a_directory() {
     let dir = temp_dir("optout");
     let server = TestServer::start(recording_config(&dir)).await;
     let mut c = server.connect().await;
+    let hello = c
+        .request(json!({"type": "hello", "data": {"protocol": 1}}))
+        .await;
+    let caps = ok_data(&hello, "hello")["capabilities"].clone();
+    assert!(
+        caps.as_array().unwrap().contains(&json!("record")),
+        "{caps}"
+    );
     c.request(json!({"type": "make", "data": {"record": false}}))
         .await;
     let reply = c
@@ -133,6 +141,14 @@ async fn clients_may_opt_out_but_not_in_without_a_directory() {
 
     let server = TestServer::start(Config::default()).await;
     let mut c = server.connect().await;
+    let hello = c
+        .request(json!({"type": "hello", "data": {"protocol": 1}}))
+        .await;
+    let caps = ok_data(&hello, "hello")["capabilities"].clone();
+    assert!(
+        !caps.as_array().unwrap().contains(&json!("record")),
+        "{caps}"
+    );
     let reply = c
         .request(json!({"type": "make", "data": {"record": true}}))
         .await;

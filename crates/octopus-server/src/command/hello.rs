@@ -11,8 +11,8 @@ use super::Context;
 use crate::error::{ErrorCode, ProtoError};
 use crate::limits::MAX_LINE_BYTES;
 use crate::protocol::{
-    HelloReply, HelloRequest, LimitsInfo, ReplyBody, CAPABILITIES, PROTOCOL_VERSION, SERVER_NAME,
-    SERVER_VERSION,
+    HelloReply, HelloRequest, LimitsInfo, ReplyBody, CAPABILITIES, PROTOCOL_VERSION,
+    RECORD_CAPABILITY, SERVER_NAME, SERVER_VERSION,
 };
 
 impl HelloRequest {
@@ -31,6 +31,12 @@ impl HelloRequest {
         crate::limits::check_name("`client`", self.client.as_deref().unwrap_or(""))?;
         tracing::info!(client = self.client.as_deref().unwrap_or(""), "hello");
         let config = ctx.config;
+        let mut capabilities: Vec<String> = CAPABILITIES.iter().map(|s| s.to_string()).collect();
+        // Only a server with a record directory can record, so only it says so: a client
+        // that wants recordings learns before `make` whether `"record": true` will work.
+        if config.record_dir.is_some() {
+            capabilities.push(RECORD_CAPABILITY.to_string());
+        }
         Ok(ReplyBody::Hello(HelloReply {
             server: SERVER_NAME.to_string(),
             version: SERVER_VERSION.to_string(),
@@ -41,7 +47,7 @@ impl HelloRequest {
                 .map(|s| s.to_string())
                 .collect(),
             default_scene: config.default_scene.clone(),
-            capabilities: CAPABILITIES.iter().map(|s| s.to_string()).collect(),
+            capabilities,
             limits: LimitsInfo {
                 max_line_bytes: MAX_LINE_BYTES,
                 max_compartments: config.max_compartments,
