@@ -70,6 +70,29 @@ def test_sigkill_mid_episode_loses_no_finished_episode(start_server, tmp_path: P
     assert "agent victim" in out.stdout and "unfinished" in out.stdout, out.stdout
     assert "arm-3" in out.stdout and "total" in out.stdout
 
+    # Once the secret is revealed anyone can confirm the logged episodes were the suite's:
+    # every logged seed hash is the hash of the seed the secret gives.
+    suite = tmp_path / "suite.toml"
+    seeds = subprocess.run([str(octopus_bin()), "evaluate-seeds", str(suite)],
+                           capture_output=True, text=True, timeout=60)
+    assert seeds.returncode == 0, seeds.stderr
+    table = {(r.split("\t")[0], int(r.split("\t")[1])): r.split("\t")[3]
+             for r in seeds.stdout.splitlines()[1:]}
+    assert len(table) == 2 * 20, "two scenes of 20 episodes each"
+    for e in episodes:
+        assert table[(e["scene"], e["episode"])] == e["seed_hash"]
+    check = subprocess.run([str(octopus_bin()), "evaluate-seeds", str(suite), "--check", str(log)],
+                           capture_output=True, text=True, timeout=60)
+    assert check.returncode == 0, check.stdout + check.stderr
+    assert f"{len(episodes)} episode(s) match" in check.stdout and "0 do not" in check.stdout
+    # A log checked against another secret fails, naming the records.
+    other = tmp_path / "other.toml"
+    other.write_text(suite.read_text().replace(SECRET, "not-the-secret"))
+    bad = subprocess.run([str(octopus_bin()), "evaluate-seeds", str(other), "--check", str(log)],
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 1, bad.stdout + bad.stderr
+    assert "0 episode(s) match" in bad.stdout and "seed_hash" in bad.stdout
+
 
 def test_a_restarted_server_appends_to_the_log(start_server, tmp_path: Path) -> None:
     """Two runs into one log: nothing is truncated, both runs are tabled."""

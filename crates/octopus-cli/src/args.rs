@@ -31,6 +31,9 @@ pub enum Command {
     Bench(BenchArgs),
     /// Print the score table of every agent run in an evaluation results log.
     EvaluateSummary(SummaryArgs),
+    /// After a competition, with the secret revealed: print every episode's seed and its hash,
+    /// or check a results log against them (exit 1 on any mismatch).
+    EvaluateSeeds(SeedsArgs),
     /// Re-simulate a recording and check every output bit for bit (exit 1 on the first
     /// mismatch or an unreadable file).
     Replay(ReplayArgs),
@@ -68,6 +71,16 @@ pub struct RenderArgs {
     /// Frame width in pixels (the height follows the scene's aspect ratio).
     #[arg(long, default_value_t = 800)]
     pub width: u32,
+}
+
+/// Flags of `octopus evaluate-seeds`.
+#[derive(Debug, Args)]
+pub struct SeedsArgs {
+    /// The suite file (its secret must be readable, as for `serve --evaluate`).
+    pub suite: std::path::PathBuf,
+    /// Check this results log instead of printing the seeds.
+    #[arg(long, value_name = "LOG")]
+    pub check: Option<std::path::PathBuf>,
 }
 
 /// Flags of `octopus evaluate-summary`.

@@ -31,6 +31,7 @@ fn main() -> ExitCode {
         Command::Serve(args) => serve(*args),
         Command::Bench(args) => bench(&args),
         Command::EvaluateSummary(args) => evaluate_summary(&args.log),
+        Command::EvaluateSeeds(args) => evaluate_seeds(&args),
         Command::Replay(args) => replay(&args),
         Command::Render(args) => render(&args),
     }
@@ -129,6 +130,61 @@ fn evaluate_summary(path: &std::path::Path) -> ExitCode {
         return io_exit(&e);
     }
     ExitCode::SUCCESS
+}
+
+/// Prints the suite's seeds, or checks a results log against them.
+fn evaluate_seeds(args: &args::SeedsArgs) -> ExitCode {
+    use octopus_server::evaluate::{log::read_log, suite::Suite, verify};
+    let suite = match Suite::load(&args.suite) {
+        Ok(suite) => suite,
+        Err(e) => {
+            eprintln!("octopus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let mut out = std::io::stdout().lock();
+    let Some(log) = &args.check else {
+        let mut text = String::from("scene\tepisode\tseed\tseed_hash\n");
+        for row in verify::seed_table(&suite) {
+            text.push_str(&format!(
+                "{}\t{}\t{}\t{}\n",
+                row.scene, row.episode, row.seed, row.seed_hash
+            ));
+        }
+        return match out.write_all(text.as_bytes()) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => io_exit(&e),
+        };
+    };
+    let (lines, bad) = match read_log(log) {
+        Ok(read) => read,
+        Err(e) => {
+            eprintln!("octopus: cannot read {}: {e}", log.display());
+            return ExitCode::FAILURE;
+        }
+    };
+    let check = verify::check_log(&suite, &lines);
+    let mut text = String::new();
+    for m in &check.mismatches {
+        text.push_str(&format!("{}: {m}\n", log.display()));
+    }
+    text.push_str(&format!(
+        "{}: {} episode(s) match suite {:?}, {} do not, {} of other suites, {} unreadable line(s)\n",
+        log.display(),
+        check.matched,
+        suite.name,
+        check.mismatches.len(),
+        check.other_suites,
+        bad.len()
+    ));
+    if let Err(e) = out.write_all(text.as_bytes()) {
+        return io_exit(&e);
+    }
+    if check.mismatches.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }
 
 /// Runs one benchmark of the octopus-bench library.

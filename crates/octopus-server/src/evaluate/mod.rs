@@ -12,6 +12,7 @@
 //! - [`seeds`]: HMAC-SHA256 episode seeds and their public hashes.
 //! - [`log`]: the append-only JSON Lines results log.
 //! - [`score`]: episode, scene and run scores, and the score table.
+//! - [`verify`]: after the secret is revealed, the seed table and the log check.
 //! - `agent` and `episode`: one connection's pass through the suite, the
 //!   hook the server's connection handler calls.
 
@@ -21,6 +22,7 @@ pub mod log;
 pub mod score;
 pub mod seeds;
 pub mod suite;
+pub mod verify;
 
 pub(crate) use agent::AgentRun;
 
