@@ -473,24 +473,35 @@ def test_a_client_that_sends_nothing_times_out(start_server) -> None:
     bystander.check(srv)
 
 
+def connect_when_free(srv: Server) -> RawConn:
+    """A new connection that `hello` has answered, retrying `busy` for up to 20 s.
+
+    A slot frees when the server's handler notices that its client has gone, which happens
+    shortly after the close, not at once: a test that closes one connection and opens the next
+    under a tight limit must allow for that. A leaked slot stays busy past the deadline."""
+    deadline = time.monotonic() + 20
+    while True:
+        conn = srv.raw()
+        reply = conn.request({"type": "hello", "data": {"protocol": 1}})
+        if "error" not in reply:
+            return conn
+        conn.close()
+        err(reply, "busy")
+        assert time.monotonic() < deadline, "a closed connection's slot was never freed"
+        time.sleep(0.1)
+
+
 def test_a_client_that_disconnects_mid_step(start_server) -> None:
     srv = start_server("--max-connections", "2", "--log-level", "warn")
     bystander = Bystander(srv)  # holds one of the two slots
-    for _ in range(3):  # a leaked slot would make the second round `busy`
-        with srv.raw() as leaver:
+
+    for _ in range(3):
+        with connect_when_free(srv) as leaver:
             spec = ok(leaver.request({"type": "make", "data": {"scene": "arm-400"}}), "make")["spec"]
             ok(leaver.request({"type": "reset", "data": {"seed": 1}}), "reset")
             leaver.send(line({"type": "step", "data": {"action": [0.5] * spec["action_space"]["shape"][0]}}) + b"\n")
-        # closed while the step runs; wait for the slot to free
-        deadline = time.monotonic() + 20
-        while True:
-            with srv.raw() as probe:
-                reply = probe.request({"type": "hello", "data": {"protocol": 1}})
-            if "error" not in reply:
-                break
-            err(reply, "busy")
-            assert time.monotonic() < deadline, "the slot of a client that left mid-step was never freed"
-            time.sleep(0.1)
+        # closed while the step runs
+    connect_when_free(srv).close()
     bystander.check(srv)
 
 
@@ -507,9 +518,8 @@ def test_half_close_after_a_request(server: Server) -> None:
 
 def test_over_the_connection_limit_is_busy(start_server) -> None:
     srv = start_server("--max-connections", "2", "--log-level", "warn")
-    bystander = Bystander(srv)
-    with srv.raw() as second:
-        ok(second.request({"type": "hello", "data": {"protocol": 1}}), "hello")
+    bystander = Bystander(srv)  # its set-up connection may still hold the second slot briefly
+    with connect_when_free(srv) as second:
         with srv.raw(timeout=10) as third:
             reply = third.recv()
             err(reply, "busy")
