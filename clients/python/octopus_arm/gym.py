@@ -46,6 +46,25 @@ def _bounds(values: Sequence[Optional[float]], shape: Tuple[int, ...], fill: flo
     return arr.reshape(shape)
 
 
+def connect_for_env(
+    client: Optional[Client], host: str, port: int, timeout: Optional[float], close_client: bool
+) -> Tuple[Client, bool]:
+    """The client an env uses and whether the env owns (and so closes) it.
+
+    Without a ``client`` one is opened to ``host:port`` and greeted with ``hello``; a failed
+    greeting closes it again, so a constructor that raises leaks no socket.
+    """
+    if client is not None:
+        return client, close_client
+    client = Client(host, port, timeout=timeout)
+    try:
+        client.hello()
+    except BaseException:
+        client.close()
+        raise
+    return client, True
+
+
 def box_from_spec(space: BoxSpace, finite_bounds: bool = False) -> spaces.Box:
     """Build a float64 :class:`gymnasium.spaces.Box` from a server space description.
 
@@ -113,16 +132,7 @@ class OctopusArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r} is not supported (only None)")
         self.render_mode = None
-        if client is None:
-            client = Client(host, port, timeout=timeout)
-            self._owns_client = True
-            try:
-                client.hello()
-            except BaseException:
-                client.close()
-                raise
-        else:
-            self._owns_client = close_client
+        client, self._owns_client = connect_for_env(client, host, port, timeout, close_client)
         self.client = client
         try:
             self.octopus_spec: EnvSpec = client.make(

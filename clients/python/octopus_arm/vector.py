@@ -27,7 +27,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .client import DEFAULT_HOST, DEFAULT_PORT, DEFAULT_TIMEOUT, Client, EnvSpec
-from .gym import _SEED_BOUND, box_from_spec
+from .gym import _SEED_BOUND, box_from_spec, connect_for_env
 
 __all__ = ["OctopusArmVectorEnv"]
 
@@ -80,16 +80,7 @@ class OctopusArmVectorEnv(VectorEnv):
             raise ValueError(f"num_envs must be at least 1, got {num_envs}")
         self.num_envs = int(num_envs)
         self.render_mode = None
-        if client is None:
-            client = Client(host, port, timeout=timeout)
-            self._owns_client = True
-            try:
-                client.hello()
-            except BaseException:
-                client.close()
-                raise
-        else:
-            self._owns_client = close_client
+        client, self._owns_client = connect_for_env(client, host, port, timeout, close_client)
         self.client = client
         try:
             self.octopus_spec: EnvSpec = client.make(
