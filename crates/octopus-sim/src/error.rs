@@ -107,6 +107,12 @@ pub enum EnvError {
         /// What is wrong and what was expected.
         reason: String,
     },
+    /// [`Env::begin_step`](crate::Env::begin_step) while a step is under way.
+    #[error("a step is under way: continue or abandon it first")]
+    StepUnderWay,
+    /// [`Env::continue_step`](crate::Env::continue_step) with no step under way.
+    #[error("no step is under way: call begin_step first")]
+    NoStepUnderWay,
     /// Reset options that do not fit this env.
     #[error("invalid reset options: {field}: {reason}")]
     InvalidOptions {

@@ -19,6 +19,8 @@
 //!   symplectic Euler and the Rosenbrock method ROS2.
 //! - [`task`]: food and target task trackers.
 //! - [`env`](mod@env): the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
+//! - [`cost`]: what an env of a scene will cost (heap bytes, compute per action), known
+//!   before it is built.
 //!
 //! # Example
 //! ```
@@ -37,6 +39,7 @@
 
 pub mod bodies;
 pub mod constants;
+pub mod cost;
 pub mod dynamics;
 pub mod env;
 pub mod error;
@@ -53,6 +56,7 @@ pub mod task;
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 pub use constants::Constants;
+pub use cost::EnvCost;
 pub use env::{
     BoxSpace, EndReason, Env, EnvSpec, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo,
     StepOutcome,

@@ -12,10 +12,11 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::dynamics::Dynamics;
 use crate::error::{EnvError, SceneError};
-use crate::integrators::{Integrator, Stepper};
+use crate::integrators::{ActionProgress, Integrator, Stepper};
 use crate::math::{v2, Vec2};
 use crate::scene::{OffsetBox, Scene, TaskSpec};
 use crate::task::{quad_contains, FoodTracker, TargetTracker, Tracker};
+use std::sync::Arc;
 
 /// An octopus arm environment built from one scene.
 ///
@@ -31,14 +32,20 @@ use crate::task::{quad_contains, FoodTracker, TargetTracker, Tracker};
 /// ```
 #[derive(Debug, Clone)]
 pub struct Env {
-    scene: Scene,
-    spec: EnvSpec,
+    // NOTE: the scene and the spec (with a name per observation element) are shared, not
+    // copied, by the clones a batch is made of: for a long arm they are a third of an env.
+    scene: Arc<Scene>,
+    spec: Arc<EnvSpec>,
     dynamics: Dynamics,
     stepper: Stepper,
     /// The current state (= observation).
     y: Vec<f64>,
     /// The state before the current step, restored on divergence.
     y_prev: Vec<f64>,
+    /// The activations before the current step, restored when a step is abandoned.
+    activation_prev: Vec<f64>,
+    /// The step under way between [`Env::begin_step`] and its completion.
+    pending: Option<ActionProgress>,
     /// The scene's initial state, before any per-reset randomisation.
     initial: Vec<f64>,
     tracker: Tracker,
@@ -88,17 +95,19 @@ impl Env {
             }
             TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
         };
-        let spec = EnvSpec::new(&scene, &layout);
+        let spec = Arc::new(EnvSpec::new(&scene, &layout));
         let stepper = Stepper::new(&scene.integrator, layout.state_len());
         Ok(Env {
             spec,
             stepper,
             y: initial.clone(),
             y_prev: initial.clone(),
+            activation_prev: dynamics.activation.clone(),
+            pending: None,
             initial,
             tracker,
             dynamics,
-            scene,
+            scene: Arc::new(scene),
             status: EpisodeStatus::NotStarted,
             elapsed: 0,
             seed: 0,
@@ -149,6 +158,7 @@ impl Env {
         options: &ResetOptions,
     ) -> Result<ResetInfo, EnvError> {
         self.check_options(options)?;
+        self.pending = None;
         match seed {
             Some(s) => {
                 self.seed = s;
@@ -277,17 +287,99 @@ impl Env {
     /// Applies one action (`[dorsal, transversal, ventral]` per compartment, base to tip, each
     /// in `[0, 1]`) for `steps_per_action` integrator steps, then checks the task once.
     pub fn step(&mut self, action: &[f64]) -> Result<StepOutcome, EnvError> {
+        self.begin_step(action)?;
+        loop {
+            if let Some(outcome) = self.continue_step(u32::MAX)? {
+                return Ok(outcome);
+            }
+        }
+    }
+
+    /// Starts a step that [`Env::continue_step`] then advances in slices, so that a caller
+    /// can bound how long it computes at a time (and stop between slices with
+    /// [`Env::abandon_step`]). The checks are those of [`Env::step`]; on error nothing
+    /// changes. Stepping in slices gives bit for bit what [`Env::step`] gives.
+    ///
+    /// While the step is under way the state is between two actions: [`Env::observation`]
+    /// and [`Env::state`] show it, and should not be used until the step completes.
+    /// [`Env::reset`] and [`Env::set_state`] discard a step under way.
+    pub fn begin_step(&mut self, action: &[f64]) -> Result<(), EnvError> {
+        if self.pending.is_some() {
+            return Err(EnvError::StepUnderWay);
+        }
         match self.status {
             EpisodeStatus::NotStarted => return Err(EnvError::NoEpisode),
             EpisodeStatus::Over => return Err(EnvError::EpisodeOver),
             EpisodeStatus::Running => {}
         }
         self.check_action(action)?;
+        self.activation_prev
+            .copy_from_slice(&self.dynamics.activation);
         self.dynamics.activation.copy_from_slice(action);
         self.y_prev.copy_from_slice(&self.y);
+        self.pending = Some(ActionProgress::default());
+        Ok(())
+    }
+
+    /// Advances the step under way by at most `budget` integrator steps (at least one; for an
+    /// adaptive integrator, attempted steps). Returns the outcome once the action is
+    /// complete, `None` while more is left.
+    pub fn continue_step(&mut self, budget: u32) -> Result<Option<StepOutcome>, EnvError> {
+        let Some(progress) = self.pending.as_mut() else {
+            return Err(EnvError::NoStepUnderWay);
+        };
         let i = self.scene.integrator;
-        self.stepper
-            .advance(&mut self.dynamics, &mut self.y, i.step, i.steps_per_action);
+        let done = self.stepper.advance_slice(
+            &mut self.dynamics,
+            &mut self.y,
+            i.step,
+            i.steps_per_action,
+            progress,
+            budget,
+        );
+        if !done {
+            return Ok(None);
+        }
+        self.pending = None;
+        Ok(Some(self.finish_step()))
+    }
+
+    /// Integrator steps the step under way has taken so far (`None` when there is none).
+    pub fn step_progress(&self) -> Option<u32> {
+        self.pending.map(|p| p.steps_taken)
+    }
+
+    /// Gives up the step under way: the state and the activations are those from before
+    /// the step, and the episode is over (call [`Env::reset`]). Returns false when no step
+    /// was under way.
+    ///
+    /// NOTE: the episode ends because solver state that is not part of [`EnvState`] (the
+    /// repulsion's sort order, an adaptive integrator's step size) has moved with the
+    /// abandoned work, so carrying on would not reproduce an uninterrupted run.
+    pub fn abandon_step(&mut self) -> bool {
+        if self.pending.take().is_none() {
+            return false;
+        }
+        self.y.copy_from_slice(&self.y_prev);
+        self.dynamics
+            .activation
+            .copy_from_slice(&self.activation_prev);
+        self.status = EpisodeStatus::Over;
+        true
+    }
+
+    /// Ends the episode now, as a caller that gives up on it does (e.g. a batch whose step was
+    /// cut off part-way): a step under way is abandoned, and the env waits for
+    /// [`Env::reset`]. Does nothing before the first reset.
+    pub fn end_episode(&mut self) {
+        self.abandon_step();
+        if self.status == EpisodeStatus::Running {
+            self.status = EpisodeStatus::Over;
+        }
+    }
+
+    /// The end of a step: divergence, the task, the time limit.
+    fn finish_step(&mut self) -> StepOutcome {
         self.elapsed += 1;
         let mut info = StepInfo {
             elapsed_steps: self.elapsed,
@@ -301,12 +393,12 @@ impl Env {
             self.y.copy_from_slice(&self.y_prev);
             self.status = EpisodeStatus::Over;
             info.reason = Some(EndReason::Diverged);
-            return Ok(StepOutcome {
+            return StepOutcome {
                 reward: step_reward,
                 terminated: true,
                 truncated: false,
                 info,
-            });
+            };
         }
         let (achieved, done) = self.check_task(&mut info);
         let terminated = done;
@@ -319,12 +411,12 @@ impl Env {
                 (_, false) => EndReason::TimeLimit,
             });
         }
-        Ok(StepOutcome {
+        StepOutcome {
             reward: achieved.unwrap_or(step_reward),
             terminated,
             truncated,
             info,
-        })
+        }
     }
 
     fn diverged(&self) -> bool {

@@ -36,6 +36,7 @@ impl Env {
     /// anything changes; a refused state leaves the env as it was.
     pub fn set_state(&mut self, s: &EnvState) -> Result<(), EnvError> {
         self.check_state(s)?;
+        self.pending = None;
         self.y.copy_from_slice(&s.ode);
         self.dynamics.activation.copy_from_slice(&s.activations);
         self.elapsed = s.elapsed_steps;

@@ -10,7 +10,7 @@
 //! start because the activation changes there. The system is autonomous, so the stage times
 //! `c_i` never enter.
 
-use super::{Integrator, OdeSystem};
+use super::{ActionProgress, Integrator, OdeSystem};
 use crate::kernel::vector::add_scaled;
 
 const A: [[f64; 6]; 7] = [
@@ -54,8 +54,8 @@ const E: [f64; 7] = [
     -1.0 / 40.0,
 ];
 
-/// Steps allowed in one action before giving up.
-const MAX_STEPS: u32 = 1_000_000;
+/// Steps (attempts) allowed in one action before giving up.
+pub const MAX_STEPS: u32 = 1_000_000;
 
 /// Dormand–Prince 5(4) with its stage buffers and controller state.
 #[derive(Debug, Clone)]
@@ -132,21 +132,46 @@ impl Dopri5 {
 }
 
 impl Integrator for Dopri5 {
-    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
+    fn advance_slice<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+        h: f64,
+        steps: u32,
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
+        // NOTE: everything the loop carries from one attempt to the next lives in `progress`
+        // (time covered, last rejection, attempts) or in `self` (step size, error, the FSAL
+        // stage `k[0]`), so pausing between attempts changes nothing.
         let end = h * steps as f64;
+        if progress.done {
+            return true;
+        }
         if !(end > 0.0) {
-            return;
+            progress.done = true;
+            return true;
         }
-        if !(self.h > 0.0) {
-            self.h = h;
+        if !progress.started {
+            if !(self.h > 0.0) {
+                self.h = h;
+            }
+            sys.derivative(y, &mut self.k[0]);
+            self.evaluations += 1;
+            progress.started = true;
         }
-        sys.derivative(y, &mut self.k[0]);
-        self.evaluations += 1;
         let (beta, safe, fac_min, fac_max) = (0.04, 0.9, 0.2, 10.0);
         let expo = 0.2 - beta * 0.75;
-        let mut t = 0.0;
-        let mut rejected_last = false;
-        for _ in 0..MAX_STEPS {
+        let mut left = budget.max(1);
+        while left > 0 {
+            if progress.steps_taken >= MAX_STEPS {
+                y.fill(f64::NAN);
+                progress.done = true;
+                return true;
+            }
+            left -= 1;
+            progress.steps_taken += 1;
+            let t = progress.t;
             let mut step = self.h.min(end);
             let last = t + step >= end * (1.0 - 1e-12);
             if last {
@@ -156,39 +181,42 @@ impl Integrator for Dopri5 {
             if err.is_nan() {
                 // A non-finite stage: no step size will help.
                 y.fill(f64::NAN);
-                return;
+                progress.done = true;
+                return true;
             }
             let fac11 = err.powf(expo);
             if err <= 1.0 {
                 let fac =
                     (fac11 / self.err_old.powf(beta) / safe).clamp(1.0 / fac_max, 1.0 / fac_min);
                 let mut grow = step / fac;
-                if rejected_last {
+                if progress.rejected_last {
                     grow = grow.min(step);
                 }
                 self.err_old = err.max(1e-4);
                 self.accepted += 1;
                 y.copy_from_slice(&self.next);
                 self.k.swap(0, 6);
-                rejected_last = false;
+                progress.rejected_last = false;
                 if last {
                     // Keep the controller's proposal rather than the cut last step.
                     self.h = if step < self.h { self.h } else { grow };
-                    return;
+                    progress.done = true;
+                    return true;
                 }
-                t += step;
+                progress.t = t + step;
                 self.h = grow;
             } else {
                 self.rejected += 1;
-                rejected_last = true;
+                progress.rejected_last = true;
                 self.h = step / (fac11 / safe).min(1.0 / fac_min);
             }
             if !(self.h > end * 1e-14) {
                 y.fill(f64::NAN);
-                return;
+                progress.done = true;
+                return true;
             }
         }
-        y.fill(f64::NAN);
+        false
     }
 }
 

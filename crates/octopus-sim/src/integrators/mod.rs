@@ -16,7 +16,7 @@ mod rk4;
 mod ros2;
 mod symplectic_euler;
 
-pub use dopri5::Dopri5;
+pub use dopri5::{Dopri5, MAX_STEPS as DOPRI5_MAX_STEPS};
 pub use rk4::Rk4;
 pub use ros2::Ros2;
 pub use symplectic_euler::SymplecticEuler;
@@ -38,14 +38,64 @@ pub trait OdeSystem {
     }
 }
 
+/// How far an integrator has got through one action, so that an action can be advanced in
+/// slices (a server interleaves the slices of many sessions and can stop between them).
+///
+/// Start each action with [`ActionProgress::default`] and pass the same value to every
+/// [`Integrator::advance_slice`] call of that action.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ActionProgress {
+    /// Integrator steps taken so far in this action (for an adaptive method: attempted steps,
+    /// rejected ones included).
+    pub steps_taken: u32,
+    /// Simulated time covered so far (adaptive methods).
+    pub(crate) t: f64,
+    /// The previous attempt was rejected (adaptive methods).
+    pub(crate) rejected_last: bool,
+    /// The first slice of the action has run (adaptive methods evaluate `f` at its start).
+    pub(crate) started: bool,
+    /// The action is complete.
+    pub done: bool,
+}
+
 /// Advances an [`OdeSystem`] in place. Implementations own their stage buffers, so advancing
 /// never allocates.
 pub trait Integrator {
-    /// Advances `y` over one action of `steps` steps of length `h` (fixed-step methods take
-    /// exactly those steps; an adaptive one covers the same time `h · steps` with steps of
-    /// its own, `h` being its first trial). A state that cannot be advanced (the step size
-    /// collapsed) comes back as NaN, which the env reports as diverged.
-    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32);
+    /// Advances `y` through at most `budget` more integrator steps (at least one) of an action
+    /// of `steps` steps of length `h`, and returns true once the action is complete
+    /// (`progress.done`). Fixed-step methods take exactly `steps` steps; an adaptive one
+    /// covers the same time `h · steps` with steps of its own, `h` being its first trial. A
+    /// state that cannot be advanced (the step size collapsed) comes back as NaN, which the
+    /// env reports as diverged.
+    ///
+    /// Calling this until it returns true, with any budgets, gives bit for bit the state that
+    /// one call with an unbounded budget gives: the slices only decide where the work may
+    /// pause.
+    fn advance_slice<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+        h: f64,
+        steps: u32,
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool;
+
+    /// Advances `y` over one whole action of `steps` steps of length `h` (see
+    /// [`Integrator::advance_slice`]).
+    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
+        let mut progress = ActionProgress::default();
+        while !self.advance_slice(sys, y, h, steps, &mut progress, u32::MAX) {}
+    }
+}
+
+/// The number of fixed steps of the next slice: at most `budget` (at least one), at most
+/// what is left of the action's `steps`. Marks the action done once the slice is counted.
+pub(crate) fn fixed_slice(progress: &mut ActionProgress, steps: u32, budget: u32) -> u32 {
+    let n = budget.max(1).min(steps - progress.steps_taken.min(steps));
+    progress.steps_taken += n;
+    progress.done = progress.steps_taken >= steps;
+    n
 }
 
 /// The integrator a scene asked for.
@@ -87,12 +137,20 @@ impl Stepper {
 }
 
 impl Integrator for Stepper {
-    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
+    fn advance_slice<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+        h: f64,
+        steps: u32,
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
         match self {
-            Stepper::Rk4(i) => i.advance(sys, y, h, steps),
-            Stepper::Dopri5(i) => i.advance(sys, y, h, steps),
-            Stepper::SymplecticEuler(i) => i.advance(sys, y, h, steps),
-            Stepper::Ros2(i) => i.advance(sys, y, h, steps),
+            Stepper::Rk4(i) => i.advance_slice(sys, y, h, steps, progress, budget),
+            Stepper::Dopri5(i) => i.advance_slice(sys, y, h, steps, progress, budget),
+            Stepper::SymplecticEuler(i) => i.advance_slice(sys, y, h, steps, progress, budget),
+            Stepper::Ros2(i) => i.advance_slice(sys, y, h, steps, progress, budget),
         }
     }
 }

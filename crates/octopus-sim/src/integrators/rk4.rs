@@ -3,7 +3,7 @@
 //! The arithmetic follows the 2006 program element by element (`y + (h/2) k1`, …, and
 //! `y + (h/6)(((k1 + 2 k2) + 2 k3) + k4)`), so that the legacy variant rounds the same way.
 
-use super::{Integrator, OdeSystem};
+use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
 use crate::kernel::vector::{add_scaled, rk4_update};
 
 /// RK4 with preallocated stage buffers.
@@ -49,10 +49,19 @@ impl Rk4 {
 }
 
 impl Integrator for Rk4 {
-    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
-        for _ in 0..steps {
+    fn advance_slice<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+        h: f64,
+        steps: u32,
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
+        for _ in 0..fixed_slice(progress, steps, budget) {
             self.step(sys, y, h);
         }
+        progress.done
     }
 }
 

@@ -22,7 +22,7 @@
 //! pays off only where an explicit one would need a far smaller step.
 
 use super::linalg::Lu;
-use super::{Integrator, OdeSystem};
+use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
 
 /// ROS2 with its Jacobian, factorisation and stage buffers.
 #[derive(Debug, Clone)]
@@ -112,20 +112,27 @@ impl Ros2 {
 }
 
 impl Integrator for Ros2 {
-    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
-        if steps == 0 {
-            return;
-        }
-        for _ in 0..steps {
+    fn advance_slice<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+        h: f64,
+        steps: u32,
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
+        for _ in 0..fixed_slice(progress, steps, budget) {
             sys.derivative(y, &mut self.f0);
             self.evaluations += 1;
             self.jacobian(sys, y);
             if !self.factor(h) {
                 y.fill(f64::NAN);
-                return;
+                progress.done = true;
+                return true;
             }
             self.step(sys, y, h);
         }
+        progress.done
     }
 }
 

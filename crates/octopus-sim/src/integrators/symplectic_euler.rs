@@ -6,7 +6,7 @@
 //! `j` moves by `h (dy_i + h dy_j)`, which is `h v_new` for a moving particle (`dy_i = v`) and
 //! zero for a frozen one (`dy = 0`); every other entry takes an explicit Euler step.
 
-use super::{Integrator, OdeSystem};
+use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
 
 /// Symplectic Euler with a preallocated derivative buffer.
 #[derive(Debug, Clone)]
@@ -40,10 +40,19 @@ impl SymplecticEuler {
 }
 
 impl Integrator for SymplecticEuler {
-    fn advance<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64, steps: u32) {
-        for _ in 0..steps {
+    fn advance_slice<S: OdeSystem + ?Sized>(
+        &mut self,
+        sys: &mut S,
+        y: &mut [f64],
+        h: f64,
+        steps: u32,
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
+        for _ in 0..fixed_slice(progress, steps, budget) {
             self.step(sys, y, h);
         }
+        progress.done
     }
 }
 
