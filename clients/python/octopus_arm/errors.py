@@ -49,6 +49,8 @@ ERROR_CODES = frozenset(
         "unauthorized",
         "forbidden",
         "think_time_exceeded",
+        "over_budget",
+        "deadline_exceeded",
     }
 )
 

@@ -11,18 +11,13 @@
 use crate::error::{ErrorCode, ProtoError};
 use crate::protocol::{encode_observation, AutoresetMode, BatchStepInfo, BatchStepReply};
 use octopus_sim::{Env, EnvSpec, EpisodeStatus, ResetInfo, ResetOptions, Scene, StepInfo};
-use rayon::prelude::*;
-use rayon::ThreadPool;
 use serde_json::value::RawValue;
-use std::sync::Arc;
 
 /// The environments of a batched session.
 #[derive(Debug)]
 pub struct Batch {
     envs: Vec<Env>,
     autoreset: AutoresetMode,
-    /// `None`: step one environment after another on the session thread.
-    pool: Option<Arc<ThreadPool>>,
 }
 
 /// What one environment contributes to a batched `step` reply.
@@ -43,18 +38,19 @@ impl Batch {
         scene: Scene,
         count: usize,
         autoreset: AutoresetMode,
-        pool: Option<Arc<ThreadPool>>,
     ) -> Result<Batch, octopus_sim::SceneError> {
         let first = Env::new(scene)?;
         // A fresh environment is pure data, so copies of it are exactly what
         // `Env::new` would build again, without validating the scene N times.
         let mut envs = vec![first.clone(); count.saturating_sub(1)];
         envs.push(first);
-        Ok(Batch {
-            envs,
-            autoreset,
-            pool,
-        })
+        Ok(Batch::from_envs(envs, autoreset))
+    }
+
+    /// A batch of `envs` (at least one, all of one scene, none stepped yet).
+    pub fn from_envs(envs: Vec<Env>, autoreset: AutoresetMode) -> Batch {
+        assert!(!envs.is_empty(), "a batch has at least one environment");
+        Batch { envs, autoreset }
     }
 
     /// The number of environments.
@@ -176,19 +172,11 @@ impl Batch {
         F: Fn(&mut Env, usize) -> Result<T, E> + Sync,
     {
         let envs = &mut self.envs[from..];
-        let results: Vec<Result<T, E>> = match &self.pool {
-            Some(pool) if envs.len() > 1 => pool.install(|| {
-                envs.par_iter_mut()
-                    .enumerate()
-                    .map(|(i, env)| f(env, from + i))
-                    .collect()
-            }),
-            _ => envs
-                .iter_mut()
-                .enumerate()
-                .map(|(i, env)| f(env, from + i))
-                .collect(),
-        };
+        let results: Vec<Result<T, E>> = envs
+            .iter_mut()
+            .enumerate()
+            .map(|(i, env)| f(env, from + i))
+            .collect();
         results
             .into_iter()
             .enumerate()

@@ -78,6 +78,35 @@ impl Connection {
         }
     }
 
+    /// Changes the longest line accepted from now on (a batch's `step` lines can be longer
+    /// than the default; an unauthenticated connection's are shorter).
+    pub fn set_max_line(&mut self, max_line: usize) {
+        self.max_line = max_line;
+    }
+
+    /// The longest line accepted now.
+    pub fn max_line(&self) -> usize {
+        self.max_line
+    }
+
+    /// Waits until the peer closes the connection (or it fails), reading what the peer sends
+    /// meanwhile into the buffer for later [`Connection::read_line`] calls. Once the buffer
+    /// holds more than a full line it stops reading and waits forever (the caller's other
+    /// branch decides). For noticing, while a request runs, that its client has gone.
+    ///
+    /// Cancel safe, like [`Connection::read_line`].
+    pub async fn closed(&mut self) {
+        loop {
+            if self.buffer.len() > self.max_line.saturating_add(1) {
+                return std::future::pending().await;
+            }
+            match self.stream.get_mut().read_buf(&mut self.buffer).await {
+                Ok(0) | Err(_) => return,
+                Ok(_) => {}
+            }
+        }
+    }
+
     /// Takes one complete line out of the buffer, if there is one.
     fn parse_line(&mut self) -> Result<Option<String>, FrameError> {
         let Some(pos) = memchr(b'\n', &self.buffer[self.searched..]).map(|p| p + self.searched)

@@ -46,11 +46,15 @@ pub enum ErrorCode {
     /// On an evaluation server, the step came after the think-time limit; the
     /// episode was aborted.
     ThinkTimeExceeded,
+    /// The request's estimated cost (memory or compute) exceeds a budget; nothing was done.
+    OverBudget,
+    /// The request used up its compute budget and was cut off; its episodes are over.
+    DeadlineExceeded,
 }
 
 impl ErrorCode {
     /// Every code, in the order of the protocol's table.
-    pub const ALL: [ErrorCode; 19] = [
+    pub const ALL: [ErrorCode; 21] = [
         ErrorCode::BadJson,
         ErrorCode::BadFrame,
         ErrorCode::UnknownCommand,
@@ -70,6 +74,8 @@ impl ErrorCode {
         ErrorCode::Unauthorized,
         ErrorCode::Forbidden,
         ErrorCode::ThinkTimeExceeded,
+        ErrorCode::OverBudget,
+        ErrorCode::DeadlineExceeded,
     ];
 
     /// The code as written on the wire, e.g. `"bad_json"`.
@@ -94,6 +100,8 @@ impl ErrorCode {
             ErrorCode::Unauthorized => "unauthorized",
             ErrorCode::Forbidden => "forbidden",
             ErrorCode::ThinkTimeExceeded => "think_time_exceeded",
+            ErrorCode::OverBudget => "over_budget",
+            ErrorCode::DeadlineExceeded => "deadline_exceeded",
         }
     }
 }
@@ -136,6 +144,12 @@ impl ProtoError {
     /// An `internal` error.
     pub fn internal(message: impl Into<String>) -> Self {
         Self::new(ErrorCode::Internal, message)
+    }
+
+    /// Whether the connection closes after this error's reply: after `internal` nothing the
+    /// session held can be trusted (PROTOCOL.md 5.1).
+    pub fn closes_session(&self) -> bool {
+        self.code == ErrorCode::Internal
     }
 
     /// The `no_env` error every environment command shares.

@@ -3,8 +3,10 @@
 //! Agents connect over TCP and exchange line-delimited JSON (see
 //! `protocol/PROTOCOL.md` in the repository, which is normative). Each
 //! connection is a session that owns its own [`octopus_sim::Env`]; the
-//! CPU-bound simulation runs on a dedicated thread per session so that one big
-//! scene never stalls the async reactor that serves everyone else.
+//! CPU-bound simulation runs on a small pool of workers that serve every session fairly
+//! and in short slices, so one big request never stalls the async reactor or the other
+//! sessions, and every request is admitted against memory and CPU budgets first
+//! (docs/ROBUSTNESS.md, "Resource governance").
 //!
 //! The layout follows tokio's mini-redis:
 //!
@@ -12,9 +14,12 @@
 //! - [`connection`]: line framing with a length cap.
 //! - [`protocol`]: the wire types (requests, replies, errors), defined once.
 //! - [`command`]: one module per command, each parsing and applying itself.
-//! - [`session`]: the per-session simulation thread and its handle.
-//! - [`batch`]: several environments in one session, stepped in parallel on
-//!   the shared [`sim_pool`].
+//! - [`session`]: a session's environment and the handle its connection works it through.
+//! - [`exec`]: the executor: worker threads, a fair queue of sliced work, cancellation.
+//! - [`budget`]: memory budgets per session and per server.
+//! - [`preauth`]: connections waiting to authenticate on a server with a token.
+//! - [`escape`]: client-supplied text in log lines.
+//! - [`batch`]: several environments in one session, stepped together.
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
 //! - [`evaluate`]: competition evaluation mode (suite, seeds, results log, scores).
@@ -34,20 +39,23 @@
 compile_error!("the `fault-injection` feature is for debug test builds only");
 
 pub mod batch;
+pub mod budget;
 pub mod command;
 pub mod connection;
 pub mod error;
+pub mod escape;
 pub mod evaluate;
+pub mod exec;
 #[cfg(feature = "fault-injection")]
 pub mod fault;
 pub mod legacy;
 pub mod limits;
+pub mod preauth;
 pub mod protocol;
 pub mod record;
 pub mod server;
 pub mod session;
 pub mod shutdown;
-pub mod sim_pool;
 
 pub use error::{Error, ErrorCode, ProtoError};
 pub use limits::Config;

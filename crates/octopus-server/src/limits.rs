@@ -17,6 +17,20 @@ use crate::error::{ErrorCode, ProtoError};
 /// memory a single client can make the server buffer.
 pub const MAX_LINE_BYTES: usize = 1024 * 1024;
 
+/// Longest request line before a connection has authenticated, on a server with an access
+/// token: a `hello` fits easily, and a client without the token cannot make the server
+/// buffer a megabyte.
+pub const PREAUTH_MAX_LINE_BYTES: usize = 16 * 1024;
+
+/// Request lines longer than this are parsed on the executor (charged to their session, in
+/// fair order) instead of on the connection's task: parsing a batch's megabyte of actions
+/// takes milliseconds that would otherwise stall other connections.
+pub const PARSE_INLINE_MAX_BYTES: usize = 64 * 1024;
+
+/// The longest request line a batched session may be allowed (its `step` carries an action
+/// per environment). A batch whose `step` line would need more is refused at `make`.
+pub const MAX_BATCH_LINE_BYTES: usize = 64 * 1024 * 1024;
+
 /// Longest string `id` in bytes. An id is echoed in every reply; capping it
 /// keeps a reply (and a log line) from carrying a client-chosen megabyte.
 pub const MAX_ID_BYTES: usize = 256;
@@ -43,6 +57,39 @@ pub const MAX_JSON_DEPTH: usize = 128;
 /// virtual memory, of which only the touched pages (tens of KiB each) are
 /// resident. The simulation does not recurse, so this is ample.
 pub const SIM_THREAD_STACK_BYTES: usize = 2 * 1024 * 1024;
+
+/// Default CPU time one request may use, in seconds, summed over the threads that work on it
+/// (`--max-step-seconds`). A request estimated to need more is refused up front with
+/// `over_budget`; one that turns out to need more is cut off with `deadline_exceeded`.
+/// Generous for every built-in scene (a batch of 256 `arm-1000` arms steps in about a
+/// second) while no single request can hold a worker for minutes.
+pub const DEFAULT_MAX_STEP_SECONDS: f64 = 10.0;
+
+/// The largest unit of work that cannot be divided, as estimated in reference time: one
+/// integrator step of one environment. Work is interleaved between sessions at these
+/// boundaries, so a scene whose single integrator step would take longer (a dense ROS2
+/// Jacobian of a very long arm) is refused with `over_budget` at `make`.
+pub const MAX_INDIVISIBLE_SECONDS: f64 = 0.25;
+
+/// Default grace period at shutdown, in seconds (`--shutdown-grace`): requests in flight may
+/// finish and replies be delivered for this long, then everything left is cancelled and the
+/// connections closed.
+pub const DEFAULT_SHUTDOWN_GRACE_S: u64 = 10;
+
+/// Default time a reply may take to be written, in seconds (`--write-timeout`): a client that
+/// stops reading is dropped after this long, whatever the idle timeout.
+pub const DEFAULT_WRITE_TIMEOUT_S: u64 = 30;
+
+/// Default time a connection has to authenticate, in seconds (`--auth-timeout`), on a server
+/// with an access token: without an accepted `hello` by then it is closed.
+pub const DEFAULT_AUTH_TIMEOUT_S: u64 = 10;
+
+/// Default number of connections that may wait to authenticate at once
+/// (`--max-unauthenticated`), on a server with an access token. They do not count against
+/// `max_connections`; when they are all taken, the oldest is closed to make room, so a flood
+/// of connections that never authenticate delays a real client by at most its own
+/// round trip.
+pub const DEFAULT_MAX_UNAUTHENTICATED: usize = 16;
 
 /// Default TCP port of `octopus serve`.
 pub const DEFAULT_PORT: u16 = 7350;
@@ -155,6 +202,24 @@ pub struct Config {
     /// none, nothing is recorded). Sessions may opt out with `make`'s
     /// `"record": false`.
     pub record_dir: Option<std::path::PathBuf>,
+    /// Memory all sessions together may reserve, in bytes (default:
+    /// [`crate::budget::default_max_memory`], half of the machine's).
+    pub max_memory: u64,
+    /// Memory one session may reserve, in bytes (default: a quarter of `max_memory`).
+    pub max_session_memory: u64,
+    /// CPU time one request may use (default: [`DEFAULT_MAX_STEP_SECONDS`]).
+    pub max_step_time: Duration,
+    /// How long shutdown waits for requests in flight (default:
+    /// [`DEFAULT_SHUTDOWN_GRACE_S`] s).
+    pub shutdown_grace: Duration,
+    /// How long a reply may take to be written (default: [`DEFAULT_WRITE_TIMEOUT_S`] s).
+    pub write_timeout: Duration,
+    /// How long a connection has to authenticate when there is a token (default:
+    /// [`DEFAULT_AUTH_TIMEOUT_S`] s).
+    pub auth_timeout: Duration,
+    /// Connections that may wait to authenticate at once (default:
+    /// [`DEFAULT_MAX_UNAUTHENTICATED`]).
+    pub max_unauthenticated: usize,
 }
 
 impl Default for Config {
@@ -171,6 +236,15 @@ impl Default for Config {
             sim_threads: default_sim_threads(),
             evaluation: None,
             record_dir: None,
+            max_memory: crate::budget::default_max_memory(),
+            max_session_memory: crate::budget::default_max_session_memory(
+                crate::budget::default_max_memory(),
+            ),
+            max_step_time: Duration::from_secs_f64(DEFAULT_MAX_STEP_SECONDS),
+            shutdown_grace: Duration::from_secs(DEFAULT_SHUTDOWN_GRACE_S),
+            write_timeout: Duration::from_secs(DEFAULT_WRITE_TIMEOUT_S),
+            auth_timeout: Duration::from_secs(DEFAULT_AUTH_TIMEOUT_S),
+            max_unauthenticated: DEFAULT_MAX_UNAUTHENTICATED,
         }
     }
 }
@@ -202,6 +276,18 @@ impl Config {
         }
         if self.sim_threads == 0 {
             return Err("sim_threads must be at least 1".to_string());
+        }
+        if self.max_session_memory > self.max_memory {
+            return Err(format!(
+                "max_session_memory ({}) is more than max_memory ({})",
+                self.max_session_memory, self.max_memory
+            ));
+        }
+        if self.max_step_time.is_zero() {
+            return Err("max_step_time must be more than zero".to_string());
+        }
+        if self.max_unauthenticated == 0 {
+            return Err("max_unauthenticated must be at least 1".to_string());
         }
         Ok(())
     }

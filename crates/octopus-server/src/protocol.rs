@@ -797,6 +797,21 @@ impl Reply {
         })
     }
 
+    /// Whether serializing the reply is work worth taking off the connection's task (the
+    /// replies of batches of more than a few environments).
+    pub fn is_large(&self) -> bool {
+        const SMALL_BATCH: usize = 8;
+        match self {
+            Reply::Ok(ok) => match &ok.body {
+                ReplyBody::BatchStep(r) => r.rewards.len() > SMALL_BATCH,
+                ReplyBody::BatchReset(r) => r.infos.len() > SMALL_BATCH,
+                ReplyBody::BatchObserve(r) => r.observations.len() > SMALL_BATCH,
+                _ => false,
+            },
+            Reply::Err(_) => false,
+        }
+    }
+
     /// Serializes the reply as one line without the terminating `\n`.
     ///
     /// NOTE: this is where the "no non-finite number on the wire" rule is

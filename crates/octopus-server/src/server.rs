@@ -1,18 +1,24 @@
 //! The accept loop and the per-connection handler (mini-redis `server.rs`).
 //!
-//! [`run`] accepts connections until the `shutdown` future completes, then
-//! tells every handler to stop and waits until they all have: a handler
-//! finishes the request it is executing, writes the reply, sends
-//! `shutting_down` and closes.
+//! [`run`] accepts connections until the `shutdown` future completes, then stops accepting
+//! and tells every handler to stop: a handler finishes the request it is executing, writes
+//! the reply, sends `shutting_down` and closes. What is still running after
+//! `Config::shutdown_grace` is cancelled, so shutdown takes at most the grace period (plus
+//! a moment), whatever clients do.
 
 use crate::command::{Command, Context};
 use crate::connection::{Connection, FrameError};
 use crate::error::{Error, ErrorCode, ProtoError};
+use crate::escape::Escaped;
 use crate::evaluate::AgentRun;
-use crate::limits::{Config, MAX_ACCEPT_BACKOFF, MAX_LINE_BYTES, UNSOLICITED_WRITE_TIMEOUT};
+use crate::limits::{
+    Config, MAX_LINE_BYTES, PARSE_INLINE_MAX_BYTES, PREAUTH_MAX_LINE_BYTES,
+    UNSOLICITED_WRITE_TIMEOUT,
+};
+use crate::preauth::{PreAuthPool, Ticket};
 use crate::protocol::{Reply, Request};
-use crate::session::{panic_message, SimHandle};
-use crate::shutdown::Shutdown;
+use crate::session::{panic_message, Services, SimHandle};
+use crate::shutdown::{Shutdown, Tasks};
 use futures_util::FutureExt;
 use std::future::Future;
 use std::net::SocketAddr;
@@ -20,14 +26,15 @@ use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::{TcpListener, TcpStream};
-use tokio::sync::{broadcast, mpsc, OwnedSemaphorePermit, Semaphore};
+use tokio::sync::{OwnedSemaphorePermit, Semaphore};
 use tokio::time::{self, Instant};
 use tracing::{debug, error, info, warn, Instrument};
 
 /// Serves protocol v1 on `listener` until `shutdown` completes.
 ///
-/// Returns once every connection has closed. Tests pass any future as
-/// `shutdown` (e.g. a oneshot receiver); the binary passes SIGINT/SIGTERM.
+/// Returns once every connection has closed (or been cancelled after the grace period).
+/// Tests pass any future as `shutdown` (e.g. a oneshot receiver); the binary passes
+/// SIGINT/SIGTERM.
 pub async fn run(
     listener: TcpListener,
     config: Config,
@@ -44,6 +51,17 @@ pub struct ServeOptions {
     pub legacy: Option<crate::legacy::LegacyListener>,
 }
 
+/// What the listeners of one server share.
+#[derive(Debug, Clone)]
+pub(crate) struct Shared {
+    pub(crate) config: Arc<Config>,
+    pub(crate) services: Services,
+    /// One permit per open session; the permit moves into the handler and is released
+    /// when it ends.
+    pub(crate) limit_connections: Arc<Semaphore>,
+    pub(crate) tasks: Tasks,
+}
+
 /// [`run`] with the listeners of `options` as well.
 pub async fn run_with(
     listener: TcpListener,
@@ -55,177 +73,214 @@ pub async fn run_with(
     if let Some(legacy) = &options.legacy {
         legacy.config.validate(&config).map_err(Error::Config)?;
     }
-    let (notify_shutdown, _) = broadcast::channel(1);
-    let (shutdown_complete_tx, mut shutdown_complete_rx) = mpsc::channel(1);
-
-    let mut server = Listener {
+    let services = Services::start(&config)?;
+    let grace = config.shutdown_grace;
+    let shared = Shared {
         limit_connections: Arc::new(Semaphore::new(config.max_connections)),
         config: Arc::new(config),
+        services: services.clone(),
+        tasks: Tasks::new(),
+    };
+    let mut server = Listener {
         listener,
-        notify_shutdown,
-        shutdown_complete_tx,
+        preauth: PreAuthPool::new(shared.config.max_unauthenticated),
+        shared: shared.clone(),
         next_session: 1,
     };
 
-    // The legacy loop lives inside this select, so it (and its clones of the
-    // shutdown channels) is dropped with the main loop at shutdown.
-    let legacy = options.legacy.map(|l| {
-        l.run(crate::legacy::Shared {
-            config: server.config.clone(),
-            limit_connections: server.limit_connections.clone(),
-            notify_shutdown: server.notify_shutdown.clone(),
-            shutdown_complete_tx: server.shutdown_complete_tx.clone(),
-        })
-    });
+    // The legacy loop lives inside this select, so it is dropped with the main loop.
+    let legacy = options.legacy.map(|l| l.run(shared.clone()));
     let legacy = async move {
         match legacy {
             Some(run) => run.await,
             None => std::future::pending().await,
         }
     };
-    let result = tokio::select! {
-        res = server.run() => res,
-        res = legacy => res,
-        _ = shutdown => {
-            info!("shutting down");
-            Ok(())
-        }
-    };
-    if let Err(e) = &result {
-        error!(cause = %e, "failed to accept");
+    tokio::select! {
+        () = server.run() => {}
+        () = legacy => {}
+        _ = shutdown => info!("shutting down"),
     }
 
-    // Dropping the broadcast sender signals every handler; dropping our
-    // completion sender leaves only the handlers' clones, so `recv` returns
-    // `None` once the last handler is gone.
-    let Listener {
-        listener,
-        notify_shutdown,
-        shutdown_complete_tx,
-        ..
-    } = server;
-    // Stop listening first, so connections attempted during the drain are
-    // refused at once instead of waiting in the backlog.
-    drop(listener);
-    drop(notify_shutdown);
-    drop(shutdown_complete_tx);
-    let _ = shutdown_complete_rx.recv().await;
+    // Stop listening first, so connections attempted during the drain are refused at once
+    // instead of waiting in the backlog.
+    drop(server);
+    shared.tasks.drain();
+    if !shared.tasks.wait(grace).await {
+        let left = shared.tasks.abort_all();
+        warn!(
+            sessions = left,
+            grace_s = grace.as_secs_f64(),
+            "shutdown grace period over; cancelling what is still running"
+        );
+        shared.tasks.wait(Duration::from_secs(5)).await;
+    }
+    services.exec.stop();
     info!("all sessions closed");
-    result
+    Ok(())
 }
 
 /// Accepts connections and spawns a [`Handler`] for each.
 #[derive(Debug)]
 struct Listener {
     listener: TcpListener,
-    config: Arc<Config>,
-    /// One permit per open session; the permit moves into the handler task
-    /// and is released when it ends.
-    limit_connections: Arc<Semaphore>,
-    notify_shutdown: broadcast::Sender<()>,
-    shutdown_complete_tx: mpsc::Sender<()>,
+    shared: Shared,
+    preauth: Arc<PreAuthPool>,
     next_session: u64,
 }
 
 impl Listener {
-    async fn run(&mut self) -> Result<(), Error> {
+    async fn run(&mut self) {
         if let Ok(addr) = self.listener.local_addr() {
             info!(%addr, "accepting connections");
         }
+        let mut errors = AcceptErrors::default();
         loop {
-            let (socket, peer) = self.accept().await?;
+            let (socket, peer) = accept(&self.listener, &mut errors).await;
             let session_id = self.next_session;
             self.next_session += 1;
             let span = tracing::info_span!("session", id = session_id, %peer);
+            let config = &self.shared.config;
 
-            // Reject at once rather than queueing: a client blocked in
-            // connect cannot tell a full server from a dead one.
-            let permit = match self.limit_connections.clone().try_acquire_owned() {
-                Ok(permit) => permit,
-                Err(_) => {
-                    let max = self.config.max_connections;
-                    tokio::spawn(reject_busy(socket, max).instrument(span));
-                    continue;
+            // With a token, a connection first waits in the pre-authentication pool and
+            // takes a session slot only once it authenticates. Without one, it needs a
+            // slot now. Reject at once rather than queueing: a client blocked in connect
+            // cannot tell a full server from a dead one.
+            let (auth, permit) = if config.token.is_some() {
+                (Auth::Waiting(self.preauth.admit(session_id)), None)
+            } else {
+                match self.shared.limit_connections.clone().try_acquire_owned() {
+                    Ok(permit) => (Auth::Open, Some(permit)),
+                    Err(_) => {
+                        let max = config.max_connections;
+                        let reject = reject_busy(socket, max);
+                        self.shared.tasks.spawn_detached(reject.instrument(span));
+                        continue;
+                    }
                 }
+            };
+            let max_line = match auth {
+                Auth::Waiting(_) => PREAUTH_MAX_LINE_BYTES,
+                _ => MAX_LINE_BYTES,
             };
             let handler = Handler {
                 session_id,
-                connection: Connection::new(socket, MAX_LINE_BYTES),
-                config: self.config.clone(),
-                shutdown: Shutdown::new(self.notify_shutdown.subscribe()),
-                _shutdown_complete: self.shutdown_complete_tx.clone(),
-                _permit: permit,
-                authenticated: self.config.token.is_none(),
-                eval: self
-                    .config
+                connection: Connection::new(socket, max_line),
+                shared: self.shared.clone(),
+                shutdown: self.shared.tasks.shutdown(),
+                eval: config
                     .evaluation
                     .as_ref()
                     .map(|mode| AgentRun::new(mode.0.clone(), session_id)),
+                sim: None,
+                auth,
+                permit,
             };
-            // The handler runs in a task of its own so that a panic outside
-            // any command (which `Handler::execute` cannot catch) ends only
-            // that task: tokio catches it, the handler's permit and shutdown
-            // guard are dropped during unwinding, and this watcher logs it.
-            let session = tokio::spawn(handler.run().instrument(span.clone()));
-            tokio::spawn(
-                async move {
-                    match session.await {
-                        Ok(Ok(())) => {}
-                        Ok(Err(e)) => debug!(cause = %e, "connection error"),
-                        Err(e) if e.is_panic() => {
-                            let payload = e.into_panic();
-                            error!(
-                                session = session_id,
-                                panic = panic_message(payload.as_ref()),
-                                "connection task panicked; connection dropped"
-                            );
-                        }
-                        Err(e) => debug!(cause = %e, "connection task cancelled"),
-                    }
-                    info!("disconnected");
-                }
-                .instrument(span),
-            );
+            self.shared
+                .tasks
+                .spawn(session_id, watch(session_id, handler.run(), span));
         }
-    }
-
-    /// Accepts with exponential backoff on errors (1, 2, 4 .. 64 s), as in
-    /// mini-redis: errors like EMFILE are often transient.
-    async fn accept(&mut self) -> Result<(TcpStream, SocketAddr), Error> {
-        accept_with_backoff(&self.listener).await
     }
 }
 
-/// Accepts one connection, retrying after errors with the backoff of
-/// [`Listener::accept`]; shared with the legacy listener.
-pub(crate) async fn accept_with_backoff(
+/// Runs a connection's task, logging how it ended; a panic outside any command (which
+/// `execute` cannot catch) ends only this connection.
+fn watch(
+    session_id: u64,
+    run: impl Future<Output = Result<(), Error>> + Send + 'static,
+    span: tracing::Span,
+) -> impl Future<Output = ()> + Send + 'static {
+    async move {
+        match AssertUnwindSafe(run).catch_unwind().await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => debug!(cause = %e, "connection error"),
+            Err(payload) => error!(
+                session = session_id,
+                panic = panic_message(payload.as_ref()),
+                "connection task panicked; connection dropped"
+            ),
+        }
+        info!("disconnected");
+    }
+    .instrument(span)
+}
+
+/// Rate limiting for the log lines of accept errors.
+#[derive(Debug, Default)]
+pub(crate) struct AcceptErrors {
+    last_logged: Option<Instant>,
+    suppressed: u64,
+}
+
+/// How often an accept error that keeps happening is logged.
+const ACCEPT_ERROR_LOG_INTERVAL: Duration = Duration::from_secs(10);
+
+/// Accepts one connection, however long it takes. Errors never end the listener: running
+/// out of file descriptors (`EMFILE`, `ENFILE`) or memory for sockets is a passing state
+/// (sessions close and free theirs), so the loop backs off (10 ms doubling to 1 s) and
+/// tries again, and logs at most once per [`ACCEPT_ERROR_LOG_INTERVAL`]. Errors about one
+/// failed connection (`ECONNABORTED` and the like) are retried at once.
+pub(crate) async fn accept(
     listener: &TcpListener,
-) -> Result<(TcpStream, SocketAddr), Error> {
-    let mut backoff = Duration::from_secs(1);
+    errors: &mut AcceptErrors,
+) -> (TcpStream, SocketAddr) {
+    let mut backoff = Duration::from_millis(10);
     loop {
         match listener.accept().await {
-            Ok(pair) => return Ok(pair),
+            Ok(pair) => return pair,
             Err(e) => {
-                if backoff > MAX_ACCEPT_BACKOFF {
-                    return Err(e.into());
+                let resource = is_resource_exhaustion(&e);
+                let now = Instant::now();
+                let due = errors
+                    .last_logged
+                    .is_none_or(|t| now.duration_since(t) >= ACCEPT_ERROR_LOG_INTERVAL);
+                if due {
+                    warn!(
+                        cause = %e,
+                        repeated = errors.suppressed,
+                        "accept failed; still serving, retrying"
+                    );
+                    errors.last_logged = Some(now);
+                    errors.suppressed = 0;
+                } else {
+                    errors.suppressed += 1;
                 }
-                warn!(cause = %e, retry_in = ?backoff, "accept failed");
+                if resource {
+                    time::sleep(backoff).await;
+                    backoff = (backoff * 2).min(Duration::from_secs(1));
+                }
             }
         }
-        time::sleep(backoff).await;
-        backoff *= 2;
     }
+}
+
+fn is_resource_exhaustion(e: &std::io::Error) -> bool {
+    use nix::errno::Errno;
+    matches!(
+        e.raw_os_error().map(Errno::from_raw),
+        Some(Errno::EMFILE | Errno::ENFILE | Errno::ENOBUFS | Errno::ENOMEM)
+    )
 }
 
 /// Sends the one `busy` line to a connection over the limit and closes it.
 async fn reject_busy(socket: TcpStream, max: usize) {
     warn!(max_connections = max, "connection limit reached; rejecting");
-    let mut conn = Connection::new(socket, MAX_LINE_BYTES);
-    let error = ProtoError::new(
+    let mut conn = Connection::new(socket, PREAUTH_MAX_LINE_BYTES);
+    send_unsolicited(&mut conn, busy(max)).await;
+}
+
+fn busy(max: usize) -> ProtoError {
+    ProtoError::new(
         ErrorCode::Busy,
         format!("the server already has its maximum of {max} sessions: try again later"),
-    );
-    send_unsolicited(&mut conn, error).await;
+    )
+}
+
+fn out_of_memory() -> ProtoError {
+    ProtoError::new(
+        ErrorCode::Busy,
+        "the server's memory budget cannot take another session now: try again later",
+    )
 }
 
 /// Writes an error line with no id and closes, giving up after
@@ -238,48 +293,93 @@ async fn send_unsolicited(conn: &mut Connection, error: ProtoError) {
     }
 }
 
-/// Runs one session: reads request lines, executes them in order, writes
-/// the replies.
+/// Where a connection is with the access token.
+#[derive(Debug)]
+enum Auth {
+    /// The server has no token.
+    Open,
+    /// Waiting for a `hello` with the token, in the pre-authentication pool.
+    Waiting(Ticket),
+    /// Authenticated.
+    Done,
+}
+
+/// Runs one session: reads request lines, executes them in order, writes the replies.
 #[derive(Debug)]
 struct Handler {
     session_id: u64,
     connection: Connection,
-    config: Arc<Config>,
+    shared: Shared,
     shutdown: Shutdown,
-    /// Evaluation mode: this agent's pass through the suite. Declared before
-    /// `_shutdown_complete` so that its drop (which logs an interrupted
-    /// episode) finishes before [`run`] can return.
+    /// Evaluation mode: this agent's pass through the suite.
     eval: Option<AgentRun>,
-    /// Dropped with the handler; [`run`] waits until all are gone.
-    _shutdown_complete: mpsc::Sender<()>,
-    /// Dropped with the handler, freeing a connection slot.
-    _permit: OwnedSemaphorePermit,
-    /// Whether the session presented the access token (always true when the
-    /// server has none).
-    authenticated: bool,
+    /// The session, once the connection holds a slot (at once without a token, after
+    /// authenticating with one).
+    sim: Option<SimHandle>,
+    auth: Auth,
+    /// The session slot, dropped with the handler.
+    permit: Option<OwnedSemaphorePermit>,
+}
+
+/// Why the handler's wait for the next request ended.
+enum Event {
+    Line(Result<Option<String>, FrameError>),
+    Shutdown,
+    Evicted,
+    AuthTimeout,
+    EvalDeadline,
+    Idle,
 }
 
 impl Handler {
     async fn run(mut self) -> Result<(), Error> {
+        let result = self.serve().await;
+        // An evaluation run that ended early writes its remaining lines before the
+        // handler (and so the server) is done.
+        if let Some(agent) = self.eval.take() {
+            agent.end().await;
+        }
+        result
+    }
+
+    async fn serve(&mut self) -> Result<(), Error> {
         info!("connected");
-        let sim = match SimHandle::spawn(self.session_id, self.config.clone()) {
-            Ok(sim) => sim,
-            Err(e) => {
-                error!(cause = %e, "cannot start the simulation thread");
-                let error = ProtoError::internal("the server cannot start a session now");
-                send_unsolicited(&mut self.connection, error).await;
-                return Err(e.into());
-            }
-        };
-        let idle = self.config.idle_timeout;
-        let mut deadline = idle.map(|d| Instant::now() + d);
+        if matches!(self.auth, Auth::Open) && !self.open_session() {
+            send_unsolicited(&mut self.connection, out_of_memory()).await;
+            return Ok(());
+        }
+        let config = self.shared.config.clone();
+        let idle = config.idle_timeout;
+        let auth_deadline = Instant::now() + config.auth_timeout;
+        let mut idle_deadline = idle.map(|d| Instant::now() + d);
 
         loop {
-            // `biased`: once shutdown is signalled, no further buffered
-            // request is started, even if lines are waiting.
-            let read = tokio::select! {
-                biased;
-                _ = self.shutdown.recv() => {
+            let waiting = matches!(self.auth, Auth::Waiting(_));
+            let event = {
+                let eval_deadline = self.eval.as_ref().and_then(AgentRun::deadline);
+                let evicted = async {
+                    match &mut self.auth {
+                        Auth::Waiting(ticket) => ticket.evicted().await,
+                        _ => std::future::pending().await,
+                    }
+                };
+                // `biased`: once shutdown is signalled, no further buffered request is
+                // started, even if lines are waiting.
+                tokio::select! {
+                    biased;
+                    () = self.shutdown.recv() => Event::Shutdown,
+                    () = evicted => Event::Evicted,
+                    () = sleep_until(waiting.then_some(auth_deadline)) => Event::AuthTimeout,
+                    () = sleep_until(eval_deadline) => Event::EvalDeadline,
+                    // Unauthenticated requests do not keep a connection alive: only the
+                    // authentication deadline applies to them.
+                    () = sleep_until(idle_deadline.filter(|_| !waiting)) => Event::Idle,
+                    read = self.connection.read_line() => Event::Line(read),
+                }
+            };
+            let read = match event {
+                Event::Line(read) => read,
+                Event::Shutdown => {
                     let error = ProtoError::new(
                         ErrorCode::ShuttingDown,
                         "the server is shutting down: reconnect later",
@@ -287,13 +387,33 @@ impl Handler {
                     send_unsolicited(&mut self.connection, error).await;
                     return Ok(());
                 }
-                _ = sleep_until(self.eval.as_ref().and_then(AgentRun::deadline)) => {
-                    if let Some(agent) = &mut self.eval {
-                        agent.on_deadline(&sim).await;
+                Event::Evicted => {
+                    info!("unauthenticated pool full; closing the oldest waiting connection");
+                    let error = ProtoError::new(
+                        ErrorCode::Unauthorized,
+                        "too many connections are waiting to authenticate and this one waited \
+                         longest: closing it; send hello with the token right after connecting",
+                    );
+                    send_unsolicited(&mut self.connection, error).await;
+                    return Ok(());
+                }
+                Event::AuthTimeout => {
+                    let secs = config.auth_timeout.as_secs_f64();
+                    info!(auth_timeout_s = secs, "no authentication in time");
+                    let error = ProtoError::new(
+                        ErrorCode::Timeout,
+                        format!("no accepted hello with the access token within {secs} s: closing"),
+                    );
+                    send_unsolicited(&mut self.connection, error).await;
+                    return Ok(());
+                }
+                Event::EvalDeadline => {
+                    if let (Some(agent), Some(sim)) = (&mut self.eval, &self.sim) {
+                        agent.on_deadline(sim).await;
                     }
                     continue;
                 }
-                _ = sleep_until(deadline) => {
+                Event::Idle => {
                     let secs = idle.map_or(0, |d| d.as_secs());
                     info!(idle_timeout_s = secs, "idle timeout");
                     let error = ProtoError::new(
@@ -303,57 +423,88 @@ impl Handler {
                     send_unsolicited(&mut self.connection, error).await;
                     return Ok(());
                 }
-                read = self.connection.read_line() => read,
             };
 
-            let line = match read {
-                Ok(Some(line)) => line,
-                Ok(None) => return Ok(()),
-                Err(FrameError::Io(e)) => return Err(e.into()),
-                Err(e @ FrameError::TooLarge { .. }) => {
-                    warn!(cause = %e, "broken frame; closing");
-                    let error = ProtoError::new(
-                        ErrorCode::TooLarge,
-                        format!(
-                            "{e}: requests are limited to {MAX_LINE_BYTES} bytes per line; \
-                             closing the connection"
+            let line =
+                match read {
+                    Ok(Some(line)) => line,
+                    Ok(None) => return Ok(()),
+                    Err(FrameError::Io(e)) => return Err(e.into()),
+                    Err(e @ FrameError::TooLarge { .. }) => {
+                        warn!(cause = %e, "broken frame; closing");
+                        let max = self.connection.max_line();
+                        let error =
+                            ProtoError::new(
+                                ErrorCode::TooLarge,
+                                format!(
+                            "{e}: requests are limited to {max} bytes per line{}; closing the \
+                             connection",
+                            if waiting { " before authenticating" } else { "" }
                         ),
-                    );
-                    send_unsolicited(&mut self.connection, error).await;
-                    return Ok(());
-                }
-                Err(e @ FrameError::NotUtf8(_)) => {
-                    warn!(cause = %e, "broken frame; closing");
-                    let error = ProtoError::new(
-                        ErrorCode::BadFrame,
-                        format!("{e}: requests must be UTF-8 JSON; closing the connection"),
-                    );
-                    send_unsolicited(&mut self.connection, error).await;
-                    return Ok(());
-                }
-            };
-            deadline = idle.map(|d| Instant::now() + d);
+                            );
+                        send_unsolicited(&mut self.connection, error).await;
+                        return Ok(());
+                    }
+                    Err(e @ FrameError::NotUtf8(_)) => {
+                        warn!(cause = %e, "broken frame; closing");
+                        let error = ProtoError::new(
+                            ErrorCode::BadFrame,
+                            format!("{e}: requests must be UTF-8 JSON; closing the connection"),
+                        );
+                        send_unsolicited(&mut self.connection, error).await;
+                        return Ok(());
+                    }
+                };
 
-            let (reply, close) = match Request::parse(&line) {
+            let parsed = match (&self.sim, line.len() > PARSE_INLINE_MAX_BYTES) {
+                // A big line (a batch's actions) is parsed on the executor, charged to its
+                // session, so it neither stalls the reactor nor escapes fair scheduling.
+                (Some(sim), true) => match sim.compute(move || Request::parse(&line)).await {
+                    Ok(parsed) => parsed,
+                    Err(e) => Err(crate::protocol::RequestError { id: None, error: e }),
+                },
+                _ => Request::parse(&line),
+            };
+            let (reply, close) = match parsed {
                 Err(e) => {
                     debug!(code = %e.error.code, "refused request");
                     (Reply::error(e.id, e.error), false)
                 }
-                Ok(Request { id, command }) => match self.authorize(&command) {
-                    Ok(()) => {
-                        #[cfg(feature = "fault-injection")]
-                        crate::fault::in_task(&command);
-                        self.execute(id, command, &sim).await
+                Ok(Request { id, command }) => {
+                    #[cfg(feature = "fault-injection")]
+                    crate::fault::in_task(&command);
+                    match self.admit(&command) {
+                        Err((e, close)) => {
+                            warn!(command = command.name(), "unauthorized request");
+                            (Reply::error(id, e), close)
+                        }
+                        Ok(()) => {
+                            let was_waiting = matches!(self.auth, Auth::Waiting(_));
+                            let outcome = self.execute_watched(id, command).await;
+                            let Some((reply, close)) = outcome else {
+                                info!("client closed the connection during a request; cancelled");
+                                return Ok(());
+                            };
+                            if was_waiting {
+                                self.settle_authentication(&reply);
+                            }
+                            if !matches!(self.auth, Auth::Waiting(_)) {
+                                idle_deadline = idle.map(|d| Instant::now() + d);
+                            }
+                            (reply, close)
+                        }
                     }
-                    Err(e) => {
-                        warn!(command = command.name(), "unauthorized request");
-                        (Reply::error(id, e), false)
-                    }
-                },
+                }
             };
-            self.write_reply(&reply).await?;
+            self.write_reply(reply).await?;
             if let Some(agent) = &mut self.eval {
                 agent.reply_written();
+            }
+            if let Some(sim) = &self.sim {
+                let want = sim.line_limit();
+                if want != self.connection.max_line() && !matches!(self.auth, Auth::Waiting(_)) {
+                    self.connection.set_max_line(want);
+                }
             }
             if close {
                 self.connection.linger(UNSOLICITED_WRITE_TIMEOUT).await;
@@ -362,112 +513,197 @@ impl Handler {
         }
     }
 
-    /// With an access token configured, nothing but a `hello` carrying the
-    /// token is served until one has been accepted. A refusal changes
-    /// nothing, so the client may retry on the same connection.
-    fn authorize(&mut self, command: &Command) -> Result<(), ProtoError> {
-        let Some(token) = &self.config.token else {
-            return Ok(());
-        };
-        if self.authenticated {
-            return Ok(());
-        }
-        match command {
-            Command::Hello(h) if h.token.as_deref().is_some_and(|t| token.matches(t)) => {
-                self.authenticated = true;
-                Ok(())
+    /// Opens the session (its memory account); false when the budget cannot take it.
+    fn open_session(&mut self) -> bool {
+        match SimHandle::open(
+            self.session_id,
+            self.shared.config.clone(),
+            &self.shared.services,
+        ) {
+            Some(sim) => {
+                self.sim = Some(sim);
+                true
             }
-            Command::Hello(h) => Err(ProtoError::new(
-                ErrorCode::Unauthorized,
-                if h.token.is_some() {
-                    "wrong access token: send hello with the server's token"
-                } else {
-                    "this server requires an access token: send hello with \"token\""
-                },
-            )),
-            _ => Err(ProtoError::new(
-                ErrorCode::Unauthorized,
-                "this server requires an access token: send hello with \"token\" first",
-            )),
+            None => {
+                warn!("memory budget exhausted; refusing the session");
+                false
+            }
         }
     }
 
-    async fn execute(
+    /// With an access token, nothing but a `hello` carrying it is served until one has been
+    /// accepted. A `hello` with the right token gets a session slot and its session for the
+    /// time it is executed; [`Handler::settle_authentication`] keeps them only if the hello
+    /// was accepted (a `version_mismatch` leaves the connection unauthenticated). The error
+    /// comes with whether the connection must close.
+    fn admit(&mut self, command: &Command) -> Result<(), (ProtoError, bool)> {
+        if !matches!(self.auth, Auth::Waiting(_)) {
+            return Ok(());
+        }
+        let Some(token) = &self.shared.config.token else {
+            return Ok(());
+        };
+        let hello = match command {
+            Command::Hello(h) => h,
+            _ => {
+                return Err((
+                    ProtoError::new(
+                        ErrorCode::Unauthorized,
+                        "this server requires an access token: send hello with \"token\" first",
+                    ),
+                    false,
+                ))
+            }
+        };
+        if !hello.token.as_deref().is_some_and(|t| token.matches(t)) {
+            return Err((
+                ProtoError::new(
+                    ErrorCode::Unauthorized,
+                    if hello.token.is_some() {
+                        "wrong access token: send hello with the server's token"
+                    } else {
+                        "this server requires an access token: send hello with \"token\""
+                    },
+                ),
+                false,
+            ));
+        }
+        let max = self.shared.config.max_connections;
+        let Ok(permit) = self.shared.limit_connections.clone().try_acquire_owned() else {
+            return Err((busy(max), true));
+        };
+        self.permit = Some(permit);
+        if !self.open_session() {
+            self.permit = None;
+            return Err((out_of_memory(), true));
+        }
+        Ok(())
+    }
+
+    /// After a `hello` with the right token: authenticated if it was accepted, otherwise
+    /// back to waiting without the slot and the session.
+    fn settle_authentication(&mut self, reply: &Reply) {
+        if matches!(reply, Reply::Ok(_)) {
+            info!("authenticated");
+            self.auth = Auth::Done;
+            self.connection.set_max_line(MAX_LINE_BYTES);
+        } else {
+            self.sim = None;
+            self.permit = None;
+        }
+    }
+
+    /// Executes a command while watching the connection: if the client closes it while the
+    /// request runs, the request is cancelled (its work dropped, its memory freed) and
+    /// `None` comes back.
+    async fn execute_watched(
         &mut self,
         id: Option<crate::protocol::Id>,
         command: Command,
-        sim: &SimHandle,
-    ) -> (Reply, bool) {
-        let name = command.name();
-        let mut close = command.closes_connection();
+    ) -> Option<(Reply, bool)> {
+        let Some(sim) = &self.sim else {
+            return Some((
+                Reply::error(id, ProtoError::internal("no session for this connection")),
+                true,
+            ));
+        };
         let ctx = Context {
             session_id: self.session_id,
-            config: &self.config,
+            config: &self.shared.config,
             sim,
         };
-        let started = Instant::now();
-        // A panic while the command runs on this task is contained like one
-        // on the simulation thread: this session gets `internal` and is
-        // closed, every other session carries on. (Nothing the command
-        // borrows outlives the request, hence AssertUnwindSafe.)
-        let applied = AssertUnwindSafe(async {
-            #[cfg(feature = "fault-injection")]
-            crate::fault::in_command(&command);
-            match &mut self.eval {
-                Some(agent) => agent.execute(command, &ctx).await,
-                None => command.apply(&ctx).await,
-            }
-        })
-        .catch_unwind()
-        .await;
-        let reply = match applied {
-            Ok(Ok(body)) => Reply::ok(id, body),
-            Ok(Err(e)) => {
-                debug!(command = name, code = %e.code, message = %e.message, "command failed");
-                Reply::error(id, e)
-            }
-            Err(payload) => {
-                error!(
-                    session = self.session_id,
-                    command = name,
-                    panic = panic_message(payload.as_ref()),
-                    "command panicked; closing the session"
-                );
-                close = true;
-                Reply::error(
-                    id,
-                    ProtoError::internal(
-                        "the server failed while handling this request (a bug, logged); \
-                         the session is closed: reconnect and send make",
-                    ),
-                )
-            }
-        };
-        // After a simulation panic the session's thread is gone: close
-        // rather than answer every later request with `internal`.
-        if sim.has_failed() {
-            close = true;
+        let work = execute(id, command, &ctx, &mut self.eval);
+        tokio::select! {
+            done = work => Some(done),
+            () = self.connection.closed() => None,
         }
-        debug!(command = name, elapsed = ?started.elapsed(), "request done");
-        (reply, close)
     }
 
-    /// Writes a reply. A client that stops reading would block us forever;
-    /// bound the write by the idle timeout so such a session is dropped.
-    async fn write_reply(&mut self, reply: &Reply) -> Result<(), Error> {
-        let line = reply.to_line();
-        match self.config.idle_timeout {
-            Some(limit) => match time::timeout(limit, self.connection.write_line(line)).await {
-                Ok(res) => Ok(res?),
-                Err(_) => Err(std::io::Error::new(
+    /// Writes a reply. A client that stops reading would block us forever; bound the
+    /// write by the write timeout so such a session is dropped. A big reply is serialized
+    /// on the executor.
+    async fn write_reply(&mut self, reply: Reply) -> Result<(), Error> {
+        let line = match (&self.sim, reply.is_large()) {
+            (Some(sim), true) => sim
+                .compute(move || reply.to_line())
+                .await
+                .unwrap_or_else(|e| Reply::error(None, e).to_line()),
+            _ => reply.to_line(),
+        };
+        let limit = self.shared.config.write_timeout;
+        match time::timeout(limit, self.connection.write_line(line)).await {
+            Ok(res) => Ok(res?),
+            Err(_) => {
+                info!(
+                    write_timeout_s = limit.as_secs_f64(),
+                    "client did not read its reply; dropped"
+                );
+                Err(std::io::Error::new(
                     std::io::ErrorKind::TimedOut,
                     "client did not read its reply",
                 )
-                .into()),
-            },
-            None => Ok(self.connection.write_line(line).await?),
+                .into())
+            }
         }
     }
+}
+
+/// Runs one command of a session and turns the outcome into a reply, with whether the
+/// connection closes after it.
+async fn execute(
+    id: Option<crate::protocol::Id>,
+    command: Command,
+    ctx: &Context<'_>,
+    eval: &mut Option<AgentRun>,
+) -> (Reply, bool) {
+    let name = command.name();
+    let mut close = command.closes_connection();
+    let started = Instant::now();
+    // A panic while the command runs on this task is contained like one in the
+    // simulation: this session gets `internal` and is closed, every other session
+    // carries on. (Nothing the command borrows outlives the request, hence
+    // AssertUnwindSafe.)
+    let applied = AssertUnwindSafe(async {
+        #[cfg(feature = "fault-injection")]
+        crate::fault::in_command(&command);
+        match eval {
+            Some(agent) => agent.execute(command, ctx).await,
+            None => command.apply(ctx).await,
+        }
+    })
+    .catch_unwind()
+    .await;
+    let reply = match applied {
+        Ok(Ok(body)) => Reply::ok(id, body),
+        Ok(Err(e)) => {
+            debug!(command = name, code = %e.code, message = %Escaped(&e.message), "command failed");
+            close |= e.closes_session();
+            Reply::error(id, e)
+        }
+        Err(payload) => {
+            error!(
+                session = ctx.session_id,
+                command = name,
+                panic = panic_message(payload.as_ref()),
+                "command panicked; closing the session"
+            );
+            close = true;
+            Reply::error(
+                id,
+                ProtoError::internal(
+                    "the server failed while handling this request (a bug, logged); \
+                     the session is closed: reconnect and send make",
+                ),
+            )
+        }
+    };
+    // After a simulation panic the session is gone: close rather than answer every later
+    // request with `internal`.
+    if ctx.sim.has_failed() {
+        close = true;
+    }
+    debug!(command = name, elapsed = ?started.elapsed(), "request done");
+    (reply, close)
 }
 
 /// Sleeps until `deadline`, or forever when there is none.

@@ -1,23 +1,27 @@
-//! Per-session simulation state and the thread that owns it.
+//! Per-session simulation state and the handle its connection works it through.
 //!
-//! Creating a big environment and stepping it are CPU-bound and can take
-//! long; mini-redis' `db.rs` notes that such critical sections block the
-//! reactor and belong elsewhere. So each session gets one dedicated OS
-//! thread that owns its [`Session`] (and thus its `Env`) and runs jobs sent
-//! over a channel, each answered on a oneshot (the pattern of mini-redis'
-//! `buffered_client.rs`). The async handler only awaits the answer, so a
-//! slow scene in one session never delays the others.
+//! Creating a big environment and stepping it are CPU-bound and can take long; mini-redis'
+//! `db.rs` notes that such critical sections block the reactor and belong elsewhere. Here
+//! they go to the server's [`Executor`]: the connection owns its [`Session`] through a
+//! [`SimHandle`] and moves it into the work it submits, which gets it back when the work is
+//! done (the pattern of mini-redis' `buffered_client.rs`, with ownership instead of a
+//! channel). The executor serves all sessions fairly, in slices, and runs cheap work right on
+//! the connection's task, so a single step needs no hand-off between threads.
 
 use crate::batch::Batch;
+use crate::budget::{Account, MemoryBudget, Reservation};
 use crate::error::ProtoError;
-use crate::limits::{Config, SIM_THREAD_STACK_BYTES};
+use crate::exec::{ExecError, Executor, Once, SessionClock, Work};
+use crate::limits::Config;
 use octopus_sim::Env;
+use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use tokio::sync::{mpsc, oneshot};
+use std::sync::{Arc, Mutex, OnceLock};
+use std::time::Instant;
 
-/// What a session's simulation thread owns.
+/// What a session owns: its environment (or batch), its recorder, and the memory reserved
+/// for them.
 #[derive(Debug)]
 pub struct Session {
     /// The session id (also in the tracing span).
@@ -34,9 +38,37 @@ pub struct Session {
     /// Records the environment's episodes when the server has a record
     /// directory and the session did not opt out (see [`crate::record`]).
     pub recorder: Option<crate::record::SessionRecorder>,
+    /// The memory reserved for the environment or batch, its buffers and its recorder;
+    /// replaced by each successful `make`.
+    pub reservation: Option<Reservation>,
+    /// Estimated reference nanoseconds of one `step` of what the session holds (0 before
+    /// `make`).
+    pub step_ns: f64,
+    /// Estimated reference nanoseconds of one integrator step of one environment: the
+    /// smallest unit the session's work divides into.
+    pub unit_ns: f64,
+    /// The longest request line this session accepts (raised by `make` for a batch whose
+    /// `step` lines are long).
+    pub max_line: usize,
 }
 
 impl Session {
+    /// A session with nothing made yet.
+    pub fn new(id: u64, config: Arc<Config>) -> Session {
+        Session {
+            id,
+            config,
+            env: None,
+            clamp_actions: false,
+            batch: None,
+            recorder: None,
+            reservation: None,
+            step_ns: 0.0,
+            unit_ns: 0.0,
+            max_line: crate::limits::MAX_LINE_BYTES,
+        }
+    }
+
     /// The environment, or `no_env`; refused in a batched session, so the
     /// commands that work on one environment only say why.
     pub fn env(&mut self) -> Result<&mut Env, ProtoError> {
@@ -47,100 +79,289 @@ impl Session {
     }
 }
 
-/// A unit of work for the simulation thread.
-type Job = Box<dyn FnOnce(&mut Session) + Send>;
-
-/// Handle to a session's simulation thread.
-///
-/// Dropping the handle closes the channel; the thread finishes the job it is
-/// running (if any), drops the environment and exits. This is the drop guard
-/// of mini-redis' `DbDropGuard`, with the channel doing the signalling.
-#[derive(Debug)]
-pub struct SimHandle {
-    jobs: mpsc::Sender<Job>,
-    /// Set by the thread when a job panicked; the thread has then stopped.
-    failed: Arc<AtomicBool>,
+/// What the sessions of one server share: the executor and the memory budget.
+#[derive(Debug, Clone)]
+pub struct Services {
+    /// Where simulation work runs.
+    pub exec: Executor,
+    /// The server-wide memory budget.
+    pub memory: Arc<MemoryBudget>,
 }
 
-impl SimHandle {
-    /// Starts the simulation thread of session `id`.
-    pub fn spawn(id: u64, config: Arc<Config>) -> std::io::Result<SimHandle> {
-        // Capacity 1: a connection runs one request at a time anyway.
-        let (jobs, mut rx) = mpsc::channel::<Job>(1);
-        let failed = Arc::new(AtomicBool::new(false));
-        let failed_flag = failed.clone();
-        let span = tracing::Span::current();
-        std::thread::Builder::new()
-            .name(format!("octopus-session-{id}"))
-            .stack_size(SIM_THREAD_STACK_BYTES)
-            .spawn(move || {
-                let _entered = span.enter();
-                let mut session = Session {
-                    id,
-                    config,
-                    env: None,
-                    clamp_actions: false,
-                    batch: None,
-                    recorder: None,
-                };
-                while let Some(job) = rx.blocking_recv() {
-                    job(&mut session);
-                    // After a contained panic (see `call`) nothing this
-                    // thread owns can be trusted: stop, dropping the env.
-                    if failed_flag.load(Ordering::SeqCst) {
-                        break;
-                    }
-                }
-                tracing::trace!("simulation thread stopped");
-            })?;
-        Ok(SimHandle { jobs, failed })
+impl Services {
+    /// Starts the executor (`config.sim_threads` workers) and sets up the budget.
+    pub fn start(config: &Config) -> std::io::Result<Services> {
+        Ok(Services {
+            exec: Executor::start(config.sim_threads)?,
+            memory: MemoryBudget::new(config.max_memory, config.max_session_memory),
+        })
     }
 
-    /// True once a job has panicked: the thread has stopped and the session
-    /// must be closed.
+    /// Process-wide services for a configuration's thread count and budgets, started on
+    /// first use: for embedders and tests that open sessions without a server.
+    pub fn shared(config: &Config) -> std::io::Result<Services> {
+        type Key = (usize, u64, u64);
+        static ALL: OnceLock<Mutex<HashMap<Key, Services>>> = OnceLock::new();
+        let key = (
+            config.sim_threads,
+            config.max_memory,
+            config.max_session_memory,
+        );
+        let mut all = ALL
+            .get_or_init(Default::default)
+            .lock()
+            .unwrap_or_else(|p| p.into_inner());
+        if let Some(s) = all.get(&key) {
+            return Ok(s.clone());
+        }
+        let s = Services::start(config)?;
+        all.insert(key, s.clone());
+        Ok(s)
+    }
+}
+
+/// A connection's handle on its session.
+///
+/// The session lives here between requests and inside the executor's work while a request
+/// runs. If that work is dropped before it finishes (the connection went away), the session
+/// goes with it: its memory is freed on the worker, within one slice.
+#[derive(Debug)]
+pub struct SimHandle {
+    session: Mutex<Option<Box<Session>>>,
+    exec: Executor,
+    clock: Arc<SessionClock>,
+    account: Arc<Account>,
+    /// Set when a request panicked; the session is then gone and must be closed.
+    failed: AtomicBool,
+}
+
+/// Memory reserved for a session's buffers when it opens: a full request line, the reply
+/// being written and room for the connection's own state.
+pub const BUFFER_RESERVATION: u64 = 2 * crate::limits::MAX_LINE_BYTES as u64 + 64 * 1024;
+
+/// Memory every session may use for its environment without drawing on the shared pool,
+/// reserved when it opens (enough for a built-in scene or an arm of a few hundred
+/// compartments): however much others hold, a session can always make a small environment.
+pub const SMALL_ENV_ALLOWANCE: u64 = 2 << 20;
+
+impl SimHandle {
+    /// Opens session `id` on `services`; `None` when the memory budget cannot take another
+    /// session's buffers.
+    pub fn open(id: u64, config: Arc<Config>, services: &Services) -> Option<SimHandle> {
+        let account = services
+            .memory
+            .open_account(BUFFER_RESERVATION, SMALL_ENV_ALLOWANCE)?;
+        Some(SimHandle {
+            session: Mutex::new(Some(Box::new(Session::new(id, config)))),
+            exec: services.exec.clone(),
+            clock: SessionClock::new(),
+            account,
+            failed: AtomicBool::new(false),
+        })
+    }
+
+    /// Opens session `id` on the process-wide [`Services::shared`] of `config` (for tests and
+    /// embedders without a server).
+    pub fn spawn(id: u64, config: Arc<Config>) -> std::io::Result<SimHandle> {
+        let services = Services::shared(&config)?;
+        SimHandle::open(id, config, &services)
+            .ok_or_else(|| std::io::Error::other("the memory budget cannot take another session"))
+    }
+
+    /// True once a request has panicked: the session is gone and must be closed.
     pub fn has_failed(&self) -> bool {
         self.failed.load(Ordering::SeqCst)
     }
 
-    /// Runs `f` on the simulation thread and returns its result.
+    /// The longest request line the session accepts now.
+    pub fn line_limit(&self) -> usize {
+        self.session
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .as_ref()
+            .map_or(crate::limits::MAX_LINE_BYTES, |s| s.max_line)
+    }
+
+    /// The session's memory account.
+    pub fn account(&self) -> &Arc<Account> {
+        &self.account
+    }
+
+    /// The executor the session's work runs on.
+    pub fn executor(&self) -> &Executor {
+        &self.exec
+    }
+
+    /// The session's place in the executor's queue.
+    pub fn clock(&self) -> &Arc<SessionClock> {
+        &self.clock
+    }
+
+    /// Takes the session out for work that moves it elsewhere; put it back with
+    /// [`SimHandle::restore`].
+    pub fn take(&self) -> Result<Box<Session>, ProtoError> {
+        self.session
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .take()
+            .ok_or_else(|| ProtoError::internal("the session is not available"))
+    }
+
+    /// Puts back a session taken by [`SimHandle::take`].
+    pub fn restore(&self, session: Box<Session>) {
+        *self.session.lock().unwrap_or_else(|p| p.into_inner()) = Some(session);
+    }
+
+    /// Runs `f` on the session as one slice of work on the executor (inline when the
+    /// executor is free) and returns its result. For work that is short, or that cannot be
+    /// divided; see [`SimHandle::run`] for work in slices.
     pub async fn call<R, F>(&self, f: F) -> Result<R, ProtoError>
     where
         R: Send + 'static,
         F: FnOnce(&mut Session) -> Result<R, ProtoError> + Send + 'static,
     {
-        let (tx, rx) = oneshot::channel();
-        let failed = self.failed.clone();
-        let job: Job = Box::new(move |session| {
-            // A panic in the simulation is a bug, not client input we can
-            // refuse up front. Contain it to this session: mark the handle
-            // failed *before* answering, so the handler that reads the
-            // answer already sees that it must close the connection.
-            let result = match catch_unwind(AssertUnwindSafe(|| f(session))) {
-                Ok(result) => result,
-                Err(payload) => {
-                    tracing::error!(
-                        session = session.id,
-                        panic = panic_message(payload.as_ref()),
-                        "simulation panicked; closing the session"
-                    );
-                    failed.store(true, Ordering::SeqCst);
+        self.run(OnceOnSession(Some(f))).await
+    }
+
+    /// Runs sliced work on the session and returns its result. A panic in the work is
+    /// contained: this request gets `internal`, the session is dropped and
+    /// [`SimHandle::has_failed`] turns true.
+    pub async fn run<W: SessionWork>(&self, work: W) -> Result<W::Output, ProtoError> {
+        let session = self.take()?;
+        let inline = work.may_run_inline(&session);
+        let outcome = self
+            .exec
+            .run_with(
+                &self.clock,
+                Contained {
+                    session: Some(session),
+                    work,
+                },
+                inline,
+            )
+            .await;
+        match outcome {
+            Ok((Some(session), result)) => {
+                self.restore(session);
+                result
+            }
+            Ok((None, result)) => {
+                self.failed.store(true, Ordering::SeqCst);
+                result
+            }
+            Err(ExecError::Stopped) => {
+                self.failed.store(true, Ordering::SeqCst);
+                Err(ProtoError::internal(
+                    "the simulation workers stopped while handling this request",
+                ))
+            }
+        }
+    }
+
+    /// Runs independent pieces of work on the executor at once (each in slices), charged
+    /// to this session, and returns their outputs in order. Dropping the future cancels
+    /// them all.
+    pub async fn run_parts<W: Work>(&self, parts: Vec<W>) -> Result<Vec<W::Output>, ProtoError> {
+        let runs = parts
+            .into_iter()
+            .map(|w| self.exec.run(&self.clock, w))
+            .collect::<Vec<_>>();
+        let outs = futures_util::future::join_all(runs).await;
+        outs.into_iter()
+            .map(|o| {
+                o.map_err(|_| {
+                    ProtoError::internal(
+                        "the simulation workers stopped while handling this request",
+                    )
+                })
+            })
+            .collect()
+    }
+
+    /// Runs a closure that needs no session (parsing a big request, writing a big reply)
+    /// on the executor, charged to this session.
+    pub async fn compute<T, F>(&self, f: F) -> Result<T, ProtoError>
+    where
+        T: Send + 'static,
+        F: FnOnce() -> T + Send + 'static,
+    {
+        self.exec
+            .run(&self.clock, Once::new(f))
+            .await
+            .map_err(|_| ProtoError::internal("the simulation workers have stopped"))
+    }
+}
+
+/// Work on a [`Session`] that runs in slices (see [`crate::exec::Work`]).
+pub trait SessionWork: Send + 'static {
+    /// The result of the work.
+    type Output: Send + 'static;
+
+    /// Does the next slice on `session`, stopping at the first unit boundary after `until`;
+    /// returns the result once complete.
+    fn slice(
+        &mut self,
+        session: &mut Session,
+        until: Instant,
+    ) -> Option<Result<Self::Output, ProtoError>>;
+
+    /// Whether the first slice may run on the connection's task: by default when the
+    /// session's unit of work is small (see [`crate::exec::INLINE_UNIT`]).
+    fn may_run_inline(&self, session: &Session) -> bool {
+        session.unit_ns <= crate::exec::INLINE_UNIT.as_nanos() as f64
+    }
+}
+
+/// A closure as session work of one slice.
+struct OnceOnSession<F>(Option<F>);
+
+impl<F, R> SessionWork for OnceOnSession<F>
+where
+    R: Send + 'static,
+    F: FnOnce(&mut Session) -> Result<R, ProtoError> + Send + 'static,
+{
+    type Output = R;
+
+    fn slice(&mut self, session: &mut Session, _until: Instant) -> Option<Result<R, ProtoError>> {
+        self.0.take().map(|f| f(session))
+    }
+}
+
+/// Session work with the session moved in and panics contained.
+struct Contained<W> {
+    session: Option<Box<Session>>,
+    work: W,
+}
+
+impl<W: SessionWork> Work for Contained<W> {
+    type Output = (Option<Box<Session>>, Result<W::Output, ProtoError>);
+
+    fn slice(&mut self, until: Instant) -> Option<Self::Output> {
+        let Some(session) = self.session.as_mut() else {
+            return Some((None, Err(ProtoError::internal("the session is gone"))));
+        };
+        match catch_unwind(AssertUnwindSafe(|| self.work.slice(session, until))) {
+            Ok(None) => None,
+            Ok(Some(result)) => Some((self.session.take(), result)),
+            Err(payload) => {
+                // A panic in the simulation is a bug, not client input we can refuse up
+                // front. Nothing the session owns can be trusted: drop it, so the
+                // connection closes after answering `internal`.
+                tracing::error!(
+                    session = session.id,
+                    panic = panic_message(payload.as_ref()),
+                    "simulation panicked; closing the session"
+                );
+                self.session = None;
+                Some((
+                    None,
                     Err(ProtoError::internal(
                         "the simulation failed while handling this request (a server bug, \
                          logged); the session is closed: reconnect and send make",
-                    ))
-                }
-            };
-            // The receiver is gone only if the handler itself went away.
-            let _ = tx.send(result);
-        });
-        if self.jobs.send(job).await.is_err() {
-            return Err(ProtoError::internal("the simulation thread has stopped"));
+                    )),
+                ))
+            }
         }
-        rx.await.unwrap_or_else(|_| {
-            Err(ProtoError::internal(
-                "the simulation thread stopped while handling this request",
-            ))
-        })
     }
 }
 

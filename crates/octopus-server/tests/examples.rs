@@ -210,7 +210,7 @@ async fn examples_replay() {
             .unwrap_or_default();
         let text = std::fs::read_to_string(file).expect("read example");
         let lines: Vec<&str> = text.lines().collect();
-        assert!(lines.len() % 2 == 0, "{name}: odd number of lines");
+        assert!(lines.len().is_multiple_of(2), "{name}: odd number of lines");
         let mut client = server.connect().await;
         let mut blessed = Vec::new();
         let mut closed = false;

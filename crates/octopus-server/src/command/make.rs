@@ -11,70 +11,266 @@
 
 use super::Context;
 use crate::batch::Batch;
+use crate::budget::{Account, Reservation};
 use crate::error::{ErrorCode, ProtoError};
-use crate::limits::{Config, MAX_STEPS_PER_ACTION};
-use crate::protocol::{BatchSpecReply, MakeRequest, ReplyBody, SceneRef, SpecReply};
-use octopus_sim::{Env, Scene, BUILTIN_SCENES};
+use crate::escape::Escaped;
+use crate::limits::{
+    Config, MAX_BATCH_LINE_BYTES, MAX_INDIVISIBLE_SECONDS, MAX_LINE_BYTES, MAX_STEPS_PER_ACTION,
+};
+use crate::protocol::{AutoresetMode, BatchSpecReply, MakeRequest, ReplyBody, SceneRef, SpecReply};
+use crate::session::{Session, SessionWork};
+use octopus_sim::{Env, EnvCost, Scene, BUILTIN_SCENES};
 use serde_json::Value;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Bytes one number takes in a JSON request or reply, at most, as the budget counts it
+/// (`0.30000000000000004` and a comma).
+const JSON_NUMBER_BYTES: u64 = 24;
+
+/// Bytes one JSON number of a request costs once parsed: the text and the parsed value.
+const PARSED_NUMBER_BYTES: u64 = JSON_NUMBER_BYTES + 32 + 8;
 
 impl MakeRequest {
-    /// Builds the scene and the environment on the simulation thread (both
-    /// can be costly for big scenes) and swaps it in only on success, so a
-    /// failed `make` leaves the previous environment untouched.
+    /// Builds the scene and the environment (or batch) on the executor, after checking its
+    /// estimated cost against the session's and the server's budgets, and swaps it in only
+    /// on success, so a failed `make` leaves the previous environment untouched.
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         let count = batch_count(self.count, self.autoreset.is_some(), ctx.config)?;
         ctx.sim
-            .call(move |session| {
-                let record_dir = record_dir(self.record, &session.config)?;
-                let scene = build_scene(self.scene, self.overrides.as_ref(), &session.config)?;
-                tracing::info!(
-                    scene = %scene.name,
-                    compartments = scene.compartments(),
-                    count = count.unwrap_or(1),
-                    "make"
-                );
-                let clamp = self.clamp_actions.unwrap_or(false);
-                if let Some(count) = count {
-                    if self.record == Some(true) {
-                        return Err(ProtoError::bad_request(
-                            "invalid `make` data: batched sessions are not recorded: \
-                             drop \"record\" or \"count\"",
-                        ));
-                    }
-                    let autoreset = self.autoreset.unwrap_or_default();
-                    let pool =
-                        crate::sim_pool::shared(session.config.sim_threads).map_err(|e| {
-                            ProtoError::internal(format!(
-                                "cannot start the simulation threads: {e}"
-                            ))
-                        })?;
-                    let batch = Batch::new(scene, count, autoreset, pool).map_err(|e| {
-                        ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
-                    })?;
-                    let spec = batch.spec().clone();
-                    session.env = None;
-                    session.recorder = None;
-                    session.batch = Some(batch);
-                    session.clamp_actions = clamp;
-                    return Ok(ReplyBody::BatchMake(BatchSpecReply {
-                        spec,
-                        count,
-                        autoreset,
-                    }));
-                }
-                let env = Env::new(scene).map_err(|e| {
-                    ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
-                })?;
-                let spec = env.spec().clone();
-                session.recorder = record_dir
-                    .map(|dir| crate::record::SessionRecorder::new(dir, session.id, &env, clamp));
-                session.env = Some(env);
-                session.batch = None;
-                session.clamp_actions = clamp;
-                Ok(ReplyBody::Make(SpecReply { spec }))
+            .run(MakeWork {
+                request: Some(self),
+                count,
+                account: ctx.sim.account().clone(),
+                batch: None,
             })
             .await
     }
+}
+
+/// What a `make` is estimated to cost, and what it reserved for that.
+struct Admitted {
+    reservation: Reservation,
+    max_line: usize,
+    step_ns: f64,
+    unit_ns: f64,
+}
+
+/// A batch being built: the first environment was made, the others are copies of it,
+/// made a slice at a time (a batch of big arms is hundreds of megabytes to copy).
+struct PartialBatch {
+    envs: Vec<Env>,
+    count: usize,
+    autoreset: AutoresetMode,
+    clamp: bool,
+    admitted: Admitted,
+}
+
+/// `make` as sliced work on the session.
+struct MakeWork {
+    request: Option<MakeRequest>,
+    count: Option<usize>,
+    account: Arc<Account>,
+    batch: Option<PartialBatch>,
+}
+
+impl SessionWork for MakeWork {
+    type Output = ReplyBody;
+
+    fn slice(
+        &mut self,
+        session: &mut Session,
+        until: Instant,
+    ) -> Option<Result<ReplyBody, ProtoError>> {
+        if let Some(request) = self.request.take() {
+            match self.start(request, session) {
+                Ok(Some(reply)) => return Some(Ok(reply)),
+                Ok(None) => {}
+                Err(e) => return Some(Err(e)),
+            }
+        }
+        let partial = self.batch.as_mut()?;
+        while partial.envs.len() < partial.count {
+            partial.envs.push(partial.envs[0].clone());
+            if Instant::now() >= until && partial.envs.len() < partial.count {
+                return None;
+            }
+        }
+        let partial = self.batch.take()?;
+        Some(Ok(install_batch(session, partial)))
+    }
+
+    /// Building an environment is one unit that can take long (a big arm's kernels): never
+    /// on the connection's task.
+    fn may_run_inline(&self, _session: &Session) -> bool {
+        false
+    }
+}
+
+impl MakeWork {
+    /// Resolves and admits the scene and builds the first environment: the reply of a
+    /// single-environment `make`, or `None` when a batch's copies are still to be made.
+    fn start(
+        &mut self,
+        request: MakeRequest,
+        session: &mut Session,
+    ) -> Result<Option<ReplyBody>, ProtoError> {
+        let record_dir = record_dir(request.record, &session.config)?;
+        let scene = build_scene(request.scene, request.overrides.as_ref(), &session.config)?;
+        let count = self.count;
+        if count.is_some() && request.record == Some(true) {
+            return Err(ProtoError::bad_request(
+                "invalid `make` data: batched sessions are not recorded: \
+                 drop \"record\" or \"count\"",
+            ));
+        }
+        let recorded = count.is_none() && record_dir.is_some();
+        let admitted = admit(
+            &scene,
+            count.unwrap_or(1),
+            recorded,
+            &self.account,
+            &session.config,
+        )?;
+        tracing::info!(
+            scene = %Escaped(&scene.name),
+            compartments = scene.compartments(),
+            count = count.unwrap_or(1),
+            reserved = admitted.reservation.bytes(),
+            "make"
+        );
+        let clamp = request.clamp_actions.unwrap_or(false);
+        let env = Env::new(scene)
+            .map_err(|e| ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}")))?;
+        if let Some(count) = count {
+            let mut envs = Vec::with_capacity(count);
+            envs.push(env);
+            self.batch = Some(PartialBatch {
+                envs,
+                count,
+                autoreset: request.autoreset.unwrap_or_default(),
+                clamp,
+                admitted,
+            });
+            return Ok(None);
+        }
+        let spec = env.spec().clone();
+        session.recorder =
+            record_dir.map(|dir| crate::record::SessionRecorder::new(dir, session.id, &env, clamp));
+        session.env = Some(env);
+        session.batch = None;
+        session.clamp_actions = clamp;
+        install_budget(session, admitted);
+        Ok(Some(ReplyBody::Make(SpecReply { spec })))
+    }
+}
+
+fn install_batch(session: &mut Session, partial: PartialBatch) -> ReplyBody {
+    let PartialBatch {
+        mut envs,
+        count,
+        autoreset,
+        clamp,
+        admitted,
+    } = partial;
+    // The first environment was built, the others copied from it while it was fresh: put
+    // it last, as `Batch::new` did, so every environment is a copy but one.
+    envs.rotate_left(1);
+    let batch = Batch::from_envs(envs, autoreset);
+    let spec = batch.spec().clone();
+    session.env = None;
+    session.recorder = None;
+    session.batch = Some(batch);
+    session.clamp_actions = clamp;
+    install_budget(session, admitted);
+    ReplyBody::BatchMake(BatchSpecReply {
+        spec,
+        count,
+        autoreset,
+    })
+}
+
+/// The new environment's reservation replaces the old one (whose memory was just freed).
+fn install_budget(session: &mut Session, admitted: Admitted) {
+    session.step_ns = admitted.step_ns;
+    session.unit_ns = admitted.unit_ns;
+    session.max_line = admitted.max_line;
+    session.reservation = Some(admitted.reservation);
+}
+
+/// Estimates what `count` environments of `scene` cost and reserves it, or refuses with
+/// `over_budget` (compute) or the budget's refusal (memory) before anything is built.
+fn admit(
+    scene: &Scene,
+    count: usize,
+    recorded: bool,
+    account: &Arc<Account>,
+    config: &Config,
+) -> Result<Admitted, ProtoError> {
+    let cost = EnvCost::of(scene);
+    let n = count as u64;
+    let what = if count == 1 {
+        format!(
+            "an environment of scene {:?}",
+            Escaped(&scene.name).to_string()
+        )
+    } else {
+        format!(
+            "a batch of {count} environments of scene {:?}",
+            Escaped(&scene.name).to_string()
+        )
+    };
+    // Compute: one integrator step is the smallest piece work can be divided into, and one
+    // step request must fit the per-request budget.
+    let unit_s = cost.ns_per_integrator_step * 1e-9;
+    if unit_s > MAX_INDIVISIBLE_SECONDS {
+        return Err(ProtoError::new(
+            ErrorCode::OverBudget,
+            format!(
+                "{what} needs an estimated {unit_s:.2} s of CPU for one integrator step, which \
+                 cannot be divided, and this server allows at most {MAX_INDIVISIBLE_SECONDS} s: \
+                 use fewer compartments or another integrator"
+            ),
+        ));
+    }
+    let step_ns = cost.ns_per_action() * count as f64;
+    let budget_s = config.max_step_time.as_secs_f64();
+    if step_ns * 1e-9 > budget_s {
+        return Err(ProtoError::new(
+            ErrorCode::OverBudget,
+            format!(
+                "one step of {what} needs an estimated {:.1} s of CPU and this server allows \
+                 {budget_s} s per request (--max-step-seconds): ask for fewer environments, \
+                 compartments or integrator steps",
+                step_ns * 1e-9
+            ),
+        ));
+    }
+    // Memory: the environments, the replies and the request lines they imply.
+    let step_line = n * (cost.action_len as u64 * JSON_NUMBER_BYTES + 64) + 1024;
+    if step_line > MAX_BATCH_LINE_BYTES as u64 {
+        return Err(ProtoError::new(
+            ErrorCode::OverBudget,
+            format!(
+                "the step requests of {what} would be lines of about {} bytes, over the limit \
+                 of {MAX_BATCH_LINE_BYTES}: ask for fewer environments",
+                step_line
+            ),
+        ));
+    }
+    let max_line = (step_line as usize).max(MAX_LINE_BYTES);
+    // The connection's base reservation covers a request of the default line length.
+    let line_extra = (max_line - MAX_LINE_BYTES) as u64 * PARSED_NUMBER_BYTES / JSON_NUMBER_BYTES;
+    let reply = n * (cost.state_len as u64 * (JSON_NUMBER_BYTES + 8) + 512);
+    let recorder = if recorded { 64 * 1024 } else { 0 };
+    let bytes = cost.batch_bytes(count) + reply + line_extra + recorder;
+    let reservation = account.reserve(bytes, &what)?;
+    Ok(Admitted {
+        reservation,
+        max_line,
+        step_ns,
+        unit_ns: cost.ns_per_integrator_step,
+    })
 }
 
 /// Checks a batch's `count` against the limit before anything is built;

@@ -10,44 +10,129 @@
 //! ```
 
 use super::Context;
-use crate::error::ProtoError;
+use crate::error::{ErrorCode, ProtoError};
+use crate::exec::{CpuBudget, SLICE};
 use crate::protocol::{json_kind, BatchStepRequest, ReplyBody, StepReply, StepRequest};
+use crate::session::{Session, SessionWork};
 use serde_json::Value;
+use std::time::Instant;
 
 impl StepRequest {
-    /// Validates (or clamps) the action and steps the environment on the
-    /// simulation thread.
+    /// Validates (or clamps) the action and steps the environment on the executor, in
+    /// slices, within the request's CPU budget.
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+        let budget = CpuBudget::new(ctx.config.max_step_time);
         ctx.sim
-            .call(move |session| {
-                let clamp = session.clamp_actions;
-                if let Some(batch) = &session.batch {
-                    return Err(ProtoError::bad_request(format!(
-                        "this session holds a batch of {} environments: send `actions`, \
-                         one action per environment",
-                        batch.len()
-                    )));
+            .run(SingleStep {
+                request: Some(self),
+                action: Vec::new(),
+                budget,
+            })
+            .await
+    }
+}
+
+/// A single environment's `step` as sliced work.
+struct SingleStep {
+    /// The request, until the step has begun.
+    request: Option<StepRequest>,
+    /// The checked action.
+    action: Vec<f64>,
+    budget: CpuBudget,
+}
+
+impl SessionWork for SingleStep {
+    type Output = ReplyBody;
+
+    fn slice(
+        &mut self,
+        session: &mut Session,
+        until: Instant,
+    ) -> Option<Result<ReplyBody, ProtoError>> {
+        if let Some(request) = self.request.take() {
+            if let Err(e) = self.begin(request, session) {
+                return Some(Err(e));
+            }
+        }
+        let per_call = integrator_steps_per_call(session.unit_ns);
+        let budget = self.budget.clone();
+        let (done, spent) = budget.meter(|| -> Result<Option<_>, ProtoError> {
+            let env = session.env()?;
+            loop {
+                if let Some(outcome) = env.continue_step(per_call)? {
+                    return Ok(Some(outcome));
                 }
-                let env = session.env()?;
-                let expected: usize = env.spec().action_space.shape.iter().product();
-                // Validated here, before the env sees it, so that bad_action
-                // is reported before no_episode/episode_over whatever order
-                // the simulation checks in (PROTOCOL.md section 4).
-                let action = to_action(&self.action, expected, clamp)?;
-                let outcome = env.step(&action)?;
+                if Instant::now() >= until {
+                    return Ok(None);
+                }
+            }
+        });
+        match done {
+            Err(e) => Some(Err(e)),
+            Ok(Some(outcome)) => {
+                let Ok(env) = session.env() else {
+                    return Some(Err(ProtoError::no_env()));
+                };
                 let observation = env.observation().to_vec();
-                let recording_error = session.record_step(&action, &outcome, &observation);
-                Ok(ReplyBody::Step(StepReply {
+                let recording_error = session.record_step(&self.action, &outcome, &observation);
+                Some(Ok(ReplyBody::Step(StepReply {
                     observation,
                     reward: outcome.reward,
                     terminated: outcome.terminated,
                     truncated: outcome.truncated,
                     info: outcome.info,
                     recording_error,
-                }))
-            })
-            .await
+                })))
+            }
+            Ok(None) if spent => {
+                if let Ok(env) = session.env() {
+                    env.abandon_step();
+                }
+                Some(Err(deadline_exceeded(&self.budget, "the episode")))
+            }
+            Ok(None) => None,
+        }
     }
+}
+
+impl SingleStep {
+    fn begin(&mut self, request: StepRequest, session: &mut Session) -> Result<(), ProtoError> {
+        let clamp = session.clamp_actions;
+        if let Some(batch) = &session.batch {
+            return Err(ProtoError::bad_request(format!(
+                "this session holds a batch of {} environments: send `actions`, \
+                 one action per environment",
+                batch.len()
+            )));
+        }
+        let env = session.env()?;
+        let expected: usize = env.spec().action_space.shape.iter().product();
+        // Validated here, before the env sees it, so that bad_action
+        // is reported before no_episode/episode_over whatever order
+        // the simulation checks in (PROTOCOL.md section 4).
+        self.action = to_action(&request.action, expected, clamp)?;
+        env.begin_step(&self.action)?;
+        Ok(())
+    }
+}
+
+/// Integrator steps to advance between looks at the clock: about a tenth of a slice.
+pub(crate) fn integrator_steps_per_call(unit_ns: f64) -> u32 {
+    let per = (SLICE.as_nanos() as f64 / 10.0) / unit_ns.max(1.0);
+    per.clamp(1.0, 1e6) as u32
+}
+
+/// The error of a request cut off at its CPU budget; `what` ended.
+pub(crate) fn deadline_exceeded(budget: &CpuBudget, what: &str) -> ProtoError {
+    ProtoError::new(
+        ErrorCode::DeadlineExceeded,
+        format!(
+            "the step used its CPU budget of {:.3} s (--max-step-seconds) and was cut off after \
+             {:.3} s; {what} is over and the state is as before this step: send reset",
+            budget.limit().as_secs_f64(),
+            budget.used().as_secs_f64()
+        ),
+    )
 }
 
 impl BatchStepRequest {

@@ -13,6 +13,7 @@ use super::seeds::{episode_seed, seed_hash};
 use super::{sanitize_agent, score, Evaluation};
 use crate::command::{Command, Context};
 use crate::error::{ErrorCode, ProtoError};
+use crate::escape::Escaped;
 use crate::protocol::{
     json_kind, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply, EvalStepReply,
     EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
@@ -413,59 +414,78 @@ impl AgentRun {
         self.eval.print(&format!("{table}\n"));
     }
 
-    /// The connection ended early: record the episode in flight as aborted
-    /// and every later one as not played, then the summary. Synchronous, so
-    /// the lines are on disk before the handler (and the server) is gone.
-    fn end_early(&mut self) {
-        let Some(live) = self.live.take() else {
+    /// The connection has ended: if the run was not complete, its remaining lines are
+    /// written (on a blocking thread, so no other agent waits for this one's disk) and the
+    /// table printed. Nothing finished is lost: the handler awaits this before it ends, and
+    /// the server waits for the handlers.
+    pub async fn end(mut self) {
+        let Some((lines, status)) = self.early_lines() else {
             return;
         };
-        let suite = &self.eval.suite;
-        let why = if live.delivered.is_some() {
-            Abort::Disconnect
-        } else {
-            Abort::NotPlayed
-        };
-        let mut pending = vec![(live.aborted(why), live)];
-        let (first_scene, first_episode) = (pending[0].1.scene_index, pending[0].1.episode + 1);
-        for (si, entry) in suite.scenes.iter().enumerate().skip(first_scene) {
-            let from = if si == first_scene { first_episode } else { 0 };
-            for episode in from..entry.episodes {
-                let seed = episode_seed(&suite.secret, &suite.name, &entry.label, episode);
-                let live = Live::new(
-                    si,
-                    entry.label.clone(),
-                    episode,
-                    seed_hash(seed),
-                    self.eval.plan.scenes[si].time_limit,
-                    self.eval.floors[si],
-                );
-                pending.push((live.aborted(Abort::NotPlayed), live));
-            }
+        let log = self.eval.log.clone();
+        match tokio::task::spawn_blocking(move || log.append_all(&lines)).await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => error!(cause = %e, "results log"),
+            Err(e) => error!(cause = %e, "the results log writer failed"),
         }
-        for (result, live) in pending {
-            let line = self.record(&live, result.clone());
-            if let Err(e) = self.eval.log.append(&line) {
-                error!(cause = %e, "results log");
-            }
-            self.results.push(result);
-        }
-        info!(
-            agent = self.agent.as_deref().unwrap_or_default(),
-            "evaluation run ended early"
-        );
-        if let Err(e) = self.eval.log.append(&self.summary(false)) {
-            error!(cause = %e, "results log");
+        self.print_table(status);
+    }
+
+    /// The connection ended early: the episode in flight as aborted, every later one as
+    /// not played, then the summary; `None` if the run was complete (or never started).
+    fn early_lines(&mut self) -> Option<(Vec<LogLine>, &'static str)> {
+        if self.agent.is_none() || self.summarized {
+            return None;
         }
         self.summarized = true;
-        self.print_table("incomplete: the connection ended");
+        let mut lines = Vec::new();
+        if let Some(live) = self.live.take() {
+            let suite = &self.eval.suite;
+            let why = if live.delivered.is_some() {
+                Abort::Disconnect
+            } else {
+                Abort::NotPlayed
+            };
+            let mut pending = vec![(live.aborted(why), live)];
+            let (first_scene, first_episode) = (pending[0].1.scene_index, pending[0].1.episode + 1);
+            for (si, entry) in suite.scenes.iter().enumerate().skip(first_scene) {
+                let from = if si == first_scene { first_episode } else { 0 };
+                for episode in from..entry.episodes {
+                    let seed = episode_seed(&suite.secret, &suite.name, &entry.label, episode);
+                    let live = Live::new(
+                        si,
+                        entry.label.clone(),
+                        episode,
+                        seed_hash(seed),
+                        self.eval.plan.scenes[si].time_limit,
+                        self.eval.floors[si],
+                    );
+                    pending.push((live.aborted(Abort::NotPlayed), live));
+                }
+            }
+            for (result, live) in pending {
+                lines.push(self.record(&live, result.clone()));
+                self.results.push(result);
+            }
+        }
+        info!(
+            agent = %Escaped(self.agent.as_deref().unwrap_or_default()),
+            "evaluation run ended early"
+        );
+        lines.push(self.summary(false));
+        Some((lines, "incomplete: the connection ended"))
     }
 }
 
 impl Drop for AgentRun {
+    /// Only reached without [`AgentRun::end`] when the connection task was cancelled (the
+    /// shutdown grace ran out) or panicked: write what is left here, synchronously.
     fn drop(&mut self) {
-        if self.agent.is_some() && !self.summarized {
-            self.end_early();
+        if let Some((lines, status)) = self.early_lines() {
+            if let Err(e) = self.eval.log.append_all(&lines) {
+                error!(cause = %e, "results log");
+            }
+            self.print_table(status);
         }
     }
 }

@@ -134,13 +134,23 @@ impl ResultsLog {
 
     /// Appends one line and waits until it is on disk.
     pub fn append(&self, line: &LogLine) -> Result<(), LogError> {
+        self.append_all(std::slice::from_ref(line))
+    }
+
+    /// Appends lines with one write and waits until they are on disk: the lines of an
+    /// agent that left early (hundreds of episodes not played) cost one `fsync`, not one
+    /// each.
+    pub fn append_all(&self, lines: &[LogLine]) -> Result<(), LogError> {
         let err = |source| LogError {
             path: self.path.clone(),
             source,
         };
-        let mut bytes = serde_json::to_vec(line)
-            .map_err(|e| err(io::Error::new(io::ErrorKind::InvalidData, e)))?;
-        bytes.push(b'\n');
+        let mut bytes = Vec::new();
+        for line in lines {
+            serde_json::to_writer(&mut bytes, line)
+                .map_err(|e| err(io::Error::new(io::ErrorKind::InvalidData, e)))?;
+            bytes.push(b'\n');
+        }
         // A poisoned lock only means another writer panicked mid-call; the
         // file itself is still fine to append to.
         let mut file = self.file.lock().unwrap_or_else(|p| p.into_inner());

@@ -21,7 +21,7 @@ use crate::session::SimHandle;
 use crate::shutdown::Shutdown;
 use octopus_sim::{Env, EpisodeStatus, ResetOptions, Scene};
 use std::sync::Arc;
-use tokio::sync::{mpsc, OwnedSemaphorePermit};
+use tokio::sync::OwnedSemaphorePermit;
 use tokio::time::{self, Instant};
 use tracing::{debug, info, warn};
 
@@ -108,9 +108,8 @@ pub(crate) struct Handler {
     pub(crate) connection: Connection,
     pub(crate) config: Arc<Config>,
     pub(crate) legacy: Arc<LegacyConfig>,
+    pub(crate) services: crate::session::Services,
     pub(crate) shutdown: Shutdown,
-    /// Dropped with the handler; `server::run` waits until all are gone.
-    pub(crate) _shutdown_complete: mpsc::Sender<()>,
     /// Dropped with the handler, freeing a connection slot.
     pub(crate) _permit: OwnedSemaphorePermit,
     /// The reward log of the last `START_LOG`, with `--legacy-log-dir`.
@@ -128,9 +127,10 @@ impl Handler {
     /// Serves commands until the agent leaves, a request is malformed, the
     /// session idles out or the server stops.
     pub(crate) async fn run(mut self) -> Stop {
-        let sim = match SimHandle::spawn(self.id, self.config.clone()) {
-            Ok(sim) => sim,
-            Err(e) => return Stop::Failed(LegacyError::Io(e)),
+        let Some(sim) = SimHandle::open(self.id, self.config.clone(), &self.services) else {
+            return Stop::Failed(LegacyError::Io(std::io::Error::other(
+                "the server's memory budget cannot take another session",
+            )));
         };
         let task = match self.make_env(&sim).await {
             Ok(task) => task,

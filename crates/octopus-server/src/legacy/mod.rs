@@ -21,14 +21,11 @@ pub mod parse;
 pub mod reward_log;
 
 use crate::connection::Connection;
-use crate::error::Error;
 use crate::limits::{Config, DEFAULT_LEGACY_SCENE, LEGACY_MAX_LINE_BYTES};
-use crate::server::accept_with_backoff;
-use crate::shutdown::Shutdown;
+use crate::server::{accept, AcceptErrors, Shared};
 use handler::{Handler, Stop};
 use std::sync::Arc;
 use tokio::net::TcpListener;
-use tokio::sync::{broadcast, mpsc, Semaphore};
 use tracing::{info, warn, Instrument};
 
 /// What every legacy connection gets.
@@ -98,26 +95,21 @@ pub struct LegacyListener {
 }
 
 /// What the legacy accept loop shares with the protocol v1 listener.
-#[derive(Debug)]
-pub(crate) struct Shared {
-    pub(crate) config: Arc<Config>,
-    /// The server's one connection limit, for both protocols.
-    pub(crate) limit_connections: Arc<Semaphore>,
-    pub(crate) notify_shutdown: broadcast::Sender<()>,
-    pub(crate) shutdown_complete_tx: mpsc::Sender<()>,
-}
+/// Task ids of legacy connections start here (v1 sessions count up from 1).
+const LEGACY_TASK_IDS: u64 = 1 << 62;
 
 impl LegacyListener {
     /// Accepts legacy connections until the future is dropped (at shutdown)
     /// or accepting fails for good.
-    pub(crate) async fn run(self, shared: Shared) -> Result<(), Error> {
+    pub(crate) async fn run(self, shared: Shared) {
         let legacy = Arc::new(self.config);
         if let Ok(addr) = self.listener.local_addr() {
             info!(%addr, scene = %legacy.scene, "accepting legacy connections");
         }
         let mut next_session: u64 = 1;
+        let mut errors = AcceptErrors::default();
         loop {
-            let (socket, peer) = accept_with_backoff(&self.listener).await?;
+            let (socket, peer) = accept(&self.listener, &mut errors).await;
             let id = next_session;
             next_session += 1;
             let span = tracing::info_span!(
@@ -139,13 +131,15 @@ impl LegacyListener {
                 id,
                 connection: Connection::new(socket, LEGACY_MAX_LINE_BYTES),
                 config: shared.config.clone(),
+                services: shared.services.clone(),
                 legacy: legacy.clone(),
-                shutdown: Shutdown::new(shared.notify_shutdown.subscribe()),
-                _shutdown_complete: shared.shutdown_complete_tx.clone(),
+                shutdown: shared.tasks.shutdown(),
                 _permit: permit,
                 log: None,
             };
-            tokio::spawn(
+            // Legacy connections have their own numbering; keep their task ids apart.
+            shared.tasks.spawn(
+                LEGACY_TASK_IDS + id,
                 async move {
                     info!("connected");
                     match handler.run().await {

@@ -12,8 +12,9 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 
-/// How long a test waits for one reply before failing (never hang CI).
-pub const REPLY_TIMEOUT: Duration = Duration::from_secs(30);
+/// How long a test waits for one reply before failing (never hang CI). Generous: a loaded
+/// 2-core machine can be slow, and only a hang should reach it.
+pub const REPLY_TIMEOUT: Duration = Duration::from_secs(120);
 
 /// A running server.
 pub struct TestServer {
