@@ -1,6 +1,7 @@
 //! Command-line arguments of `octopus` (clap derive).
 
 use clap::{Args, Parser, Subcommand};
+use octopus_server::disk_quota::{default_share, DiskLimits, DiskQuota, DEFAULT_RECORD_MAX_FILES};
 use octopus_server::legacy::LegacyConfig;
 use octopus_server::limits::{
     default_sim_threads, AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LEGACY_SCENE,
@@ -206,6 +207,27 @@ pub struct ServeArgs {
     /// with `octopus replay FILE`). Sessions may opt out with `"record": false`.
     #[arg(long)]
     pub record_dir: Option<std::path::PathBuf>,
+
+    /// Most bytes that all recordings and reward logs of this run may take
+    /// together, e.g. `4GiB`, `500MB` or `1000000`; past it, recording stops
+    /// (steps are still answered, with `recording_error`).
+    #[arg(long, default_value = "4GiB", value_parser = parse_bytes)]
+    pub record_max_bytes: u64,
+
+    /// Most files (one per recorded episode or START_LOG) that this run may
+    /// create.
+    #[arg(long, default_value_t = DEFAULT_RECORD_MAX_FILES, value_parser = at_least_one_u64)]
+    pub record_max_files: u64,
+
+    /// Most bytes one session may write, so one client cannot use up the
+    /// whole quota [default: an eighth of --record-max-bytes].
+    #[arg(long, value_parser = parse_bytes)]
+    pub record_max_session_bytes: Option<u64>,
+
+    /// Most files one session may create [default: an eighth of
+    /// --record-max-files].
+    #[arg(long, value_parser = at_least_one_u64)]
+    pub record_max_session_files: Option<u64>,
 }
 
 impl ServeArgs {
@@ -235,11 +257,26 @@ impl ServeArgs {
             max_targets: self.max_targets,
             token,
             record_dir: self.record_dir.clone(),
+            disk_quota: DiskQuota::new(self.disk_limits()),
             max_batch: self.max_batch,
             sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
             // Set by the caller once the suite and the log are open.
             evaluation: None,
         })
+    }
+
+    /// The disk quota of recordings and reward logs.
+    fn disk_limits(&self) -> DiskLimits {
+        DiskLimits {
+            max_bytes: self.record_max_bytes,
+            max_files: self.record_max_files,
+            session_max_bytes: self
+                .record_max_session_bytes
+                .unwrap_or_else(|| default_share(self.record_max_bytes)),
+            session_max_files: self
+                .record_max_session_files
+                .unwrap_or_else(|| default_share(self.record_max_files)),
+        }
     }
 
     /// The legacy listener's settings, when `--legacy-port` is given.
@@ -275,6 +312,26 @@ fn at_least_one(s: &str) -> Result<usize, String> {
     }
 }
 
+/// Parses a count that must be at least 1.
+fn at_least_one_u64(s: &str) -> Result<u64, String> {
+    match s.parse::<u64>() {
+        Ok(0) => Err("must be at least 1".to_string()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(e.to_string()),
+    }
+}
+
+/// Parses a size of at least one byte: a number of bytes, or with a unit
+/// (`KiB`, `MiB`, `GiB`, `TiB` are powers of 1024; `KB`, `MB`, `GB`, `TB`
+/// powers of 1000).
+fn parse_bytes(s: &str) -> Result<u64, String> {
+    match s.trim().parse::<bytesize::ByteSize>() {
+        Ok(size) if size.as_u64() == 0 => Err("must be at least 1 byte".to_string()),
+        Ok(size) => Ok(size.as_u64()),
+        Err(e) => Err(format!("{e} (e.g. 4GiB, 500MB, 1000000)")),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -301,6 +358,44 @@ mod tests {
         match cli.command {
             Command::Serve(a) => *a,
             other => panic!("not serve: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn disk_quota_flags_take_sizes_and_default_to_an_eighth_per_session() {
+        let limits = serve(&[]).config().unwrap().disk_quota.limits();
+        assert_eq!(limits, DiskLimits::default());
+        let a = serve(&["--record-max-bytes", "1GiB", "--record-max-files", "80"]);
+        let limits = a.config().unwrap().disk_quota.limits();
+        assert_eq!((limits.max_bytes, limits.max_files), (1 << 30, 80));
+        assert_eq!(
+            (limits.session_max_bytes, limits.session_max_files),
+            (128 << 20, 10)
+        );
+        let a = serve(&[
+            "--record-max-bytes",
+            "500MB",
+            "--record-max-session-bytes",
+            "1000",
+            "--record-max-session-files",
+            "3",
+        ]);
+        let limits = a.config().unwrap().disk_quota.limits();
+        assert_eq!(
+            (
+                limits.max_bytes,
+                limits.session_max_bytes,
+                limits.session_max_files
+            ),
+            (500_000_000, 1000, 3)
+        );
+        for bad in [
+            ["--record-max-bytes", "0"],
+            ["--record-max-bytes", "lots"],
+            ["--record-max-files", "0"],
+        ] {
+            let args = [&["octopus", "serve"][..], &bad[..]].concat();
+            assert!(Cli::try_parse_from(args).is_err(), "{bad:?}");
         }
     }
 

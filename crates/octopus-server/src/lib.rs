@@ -19,6 +19,8 @@
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
 //! - [`evaluate`]: competition evaluation mode (suite, seeds, results log, scores).
 //! - [`record`]: recording episodes into the operator's directory.
+//! - [`disk_quota`]: the budget of bytes and files that recordings and the
+//!   legacy reward logs share, and collision-free file names.
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), octopus_server::Error> {
@@ -36,6 +38,7 @@ compile_error!("the `fault-injection` feature is for debug test builds only");
 pub mod batch;
 pub mod command;
 pub mod connection;
+pub mod disk_quota;
 pub mod error;
 pub mod evaluate;
 #[cfg(feature = "fault-injection")]

@@ -155,6 +155,11 @@ pub struct Config {
     /// none, nothing is recorded). Sessions may opt out with `make`'s
     /// `"record": false`.
     pub record_dir: Option<std::path::PathBuf>,
+    /// The budget of bytes and files that recordings and the legacy reward
+    /// logs share (default: [`DiskLimits::default`](crate::disk_quota::DiskLimits),
+    /// 4 GiB and 50,000 files, a session an eighth of each). Clones of the
+    /// configuration share one budget, so the whole server draws on it.
+    pub disk_quota: crate::disk_quota::DiskQuota,
 }
 
 impl Default for Config {
@@ -171,6 +176,7 @@ impl Default for Config {
             sim_threads: default_sim_threads(),
             evaluation: None,
             record_dir: None,
+            disk_quota: crate::disk_quota::DiskQuota::default(),
         }
     }
 }
@@ -194,6 +200,7 @@ impl Config {
                 ));
             }
         }
+        self.disk_quota.limits().validate()?;
         if self.max_connections == 0 {
             return Err("max_connections must be at least 1".to_string());
         }

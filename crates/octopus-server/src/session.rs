@@ -34,6 +34,9 @@ pub struct Session {
     /// Records the environment's episodes when the server has a record
     /// directory and the session did not opt out (see [`crate::record`]).
     pub recorder: Option<crate::record::SessionRecorder>,
+    /// This session's share of the disk quota, kept across `make`s so a new
+    /// environment does not bring a fresh share.
+    pub disk: crate::disk_quota::SessionShare,
 }
 
 impl Session {
@@ -77,11 +80,12 @@ impl SimHandle {
                 let _entered = span.enter();
                 let mut session = Session {
                     id,
-                    config,
                     env: None,
                     clamp_actions: false,
                     batch: None,
                     recorder: None,
+                    disk: config.disk_quota.session(),
+                    config,
                 };
                 while let Some(job) = rx.blocking_recv() {
                     job(&mut session);

@@ -409,7 +409,7 @@ async fn start_log_writes_the_reward_log_only_in_the_operator_directory() {
         tokio::time::sleep(std::time::Duration::from_millis(20)).await;
     };
     assert!(
-        name.starts_with("escape-") && name.ends_with("-1.log"),
+        name.starts_with("escape-") && name.contains("-1-") && name.ends_with(".log"),
         "{name}"
     );
     assert_eq!(text, "-0.01 -0.01 ");
@@ -418,4 +418,107 @@ async fn start_log_writes_the_reward_log_only_in_the_operator_directory() {
     s.stop.send(()).unwrap();
     s.task.await.unwrap().unwrap();
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// Files in `dir` whose content satisfies `done`, once there are `n` of them.
+async fn logs_when(dir: &std::path::Path, n: usize, done: impl Fn(&str) -> bool) -> Vec<String> {
+    let deadline = std::time::Instant::now() + REPLY_TIMEOUT;
+    loop {
+        let mut texts: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| std::fs::read_to_string(e.unwrap().path()).unwrap())
+            .collect();
+        texts.sort();
+        if texts.len() == n && texts.iter().all(|t| done(t)) {
+            return texts;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "expected {n} finished logs, have {texts:?}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(20)).await;
+    }
+}
+
+#[tokio::test]
+async fn start_log_twice_within_a_second_gives_two_logs() {
+    // Both names used to be LABEL-SECOND-ID.log: the second START_LOG got "File exists"
+    // and no log at all.
+    let dir = tempfile::tempdir().unwrap();
+    let legacy = LegacyConfig {
+        log_dir: Some(dir.path().to_path_buf()),
+        ..LegacyConfig::default()
+    };
+    let s = start_with(Config::default(), legacy).await;
+    let mut agent = Agent::connect(s.legacy).await;
+    agent.send("START_LOG\nrun\n").await;
+    agent.start().await;
+    agent.step(&action(0)).await;
+    agent.send("START_LOG\nrun\n").await;
+    agent.step(&action(0)).await;
+    agent.step(&action(0)).await;
+    drop(agent);
+    let texts = logs_when(dir.path(), 2, |t| !t.is_empty()).await;
+    assert_eq!(
+        texts,
+        vec!["-0.01 ".to_string(), "-0.01 -0.01 ".to_string()]
+    );
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
+}
+
+#[tokio::test]
+async fn reward_logs_honour_the_disk_quota_shared_with_recordings() {
+    use octopus_server::disk_quota::{DiskLimits, DiskQuota};
+    let dir = tempfile::tempdir().unwrap();
+    let record_dir = tempfile::tempdir().unwrap();
+    let legacy = LegacyConfig {
+        log_dir: Some(dir.path().to_path_buf()),
+        ..LegacyConfig::default()
+    };
+    // Room for two rewards ("-0.01 " is 6 bytes) and two files in all.
+    let quota = DiskQuota::new(DiskLimits {
+        max_bytes: 12,
+        max_files: 2,
+        session_max_bytes: 12,
+        session_max_files: 2,
+    });
+    let config = Config {
+        record_dir: Some(record_dir.path().to_path_buf()),
+        disk_quota: quota.clone(),
+        ..Config::default()
+    };
+    let s = start_with(config, legacy).await;
+    let mut agent = Agent::connect(s.legacy).await;
+    agent.send("START_LOG\nfirst\n").await;
+    agent.start().await;
+    // Every step is answered; the log stops after the second.
+    for _ in 0..5 {
+        let (reward, _, observation) = agent.step(&action(0)).await;
+        assert_eq!((reward, observation.len()), (-0.01, N_STATE));
+    }
+    // The second file of the quota, then none: START_LOG is refused quietly, the connection
+    // goes on.
+    agent.send("START_LOG\nsecond\n").await;
+    agent.step(&action(0)).await;
+    agent.send("START_LOG\nthird\n").await;
+    agent.step(&action(0)).await;
+    assert_eq!(quota.used().files, 2);
+    // The quota is one budget with the recordings of protocol v1: no file is left for them.
+    let (mut json, _) = json_session(s.json).await;
+    let reply = json
+        .request(json!({"type": "reset", "data": {"seed": 1}}))
+        .await;
+    let e = ok_data(&reply, "reset")["recording_error"]
+        .as_str()
+        .expect("recording_error")
+        .to_string();
+    assert!(e.contains("--record-max-files"), "{e}");
+    drop(agent);
+    let texts = logs_when(dir.path(), 2, |_| true).await;
+    assert_eq!(texts, vec!["".to_string(), "-0.01 -0.01 ".to_string()]);
+    assert_eq!(quota.used().bytes, 12);
+    assert_eq!(std::fs::read_dir(record_dir.path()).unwrap().count(), 0);
+    s.stop.send(()).unwrap();
+    s.task.await.unwrap().unwrap();
 }

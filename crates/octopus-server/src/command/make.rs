@@ -66,8 +66,10 @@ impl MakeRequest {
                     ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
                 })?;
                 let spec = env.spec().clone();
-                session.recorder = record_dir
-                    .map(|dir| crate::record::SessionRecorder::new(dir, session.id, &env, clamp));
+                session.recorder = record_dir.map(|dir| {
+                    let share = session.disk.clone();
+                    crate::record::SessionRecorder::new(dir, session.id, share, &env, clamp)
+                });
                 session.env = Some(env);
                 session.batch = None;
                 session.clamp_actions = clamp;

@@ -15,6 +15,7 @@ use super::parse::{parse_double, parse_int, NumberError};
 use super::reward_log::RewardLog;
 use super::LegacyConfig;
 use crate::connection::{Connection, FrameError};
+use crate::disk_quota::{quota_exceeded, SessionShare};
 use crate::error::ProtoError;
 use crate::limits::{Config, LEGACY_MAX_VALUES};
 use crate::session::SimHandle;
@@ -115,6 +116,8 @@ pub(crate) struct Handler {
     pub(crate) _permit: OwnedSemaphorePermit,
     /// The reward log of the last `START_LOG`, with `--legacy-log-dir`.
     pub(crate) log: Option<RewardLog>,
+    /// This connection's share of the disk quota, for its reward logs.
+    pub(crate) disk: SessionShare,
 }
 
 /// The environment's sizes, fixed for the connection.
@@ -264,7 +267,11 @@ impl Handler {
         if let (true, Some(log)) = (simulated, &mut self.log) {
             // A failing log costs the log, never the session (2006 crashed).
             if let Err(e) = log.step(reward, terminal) {
-                warn!(path = %log.path().display(), cause = %e, "reward log failed; stopped");
+                let path = log.path().display().to_string();
+                match quota_exceeded(&e) {
+                    Some(quota) => self.disk.quota().warn("reward log", &path, &quota),
+                    None => warn!(%path, cause = %e, "reward log failed; stopped"),
+                }
                 self.log = None;
             }
         }
@@ -287,13 +294,23 @@ impl Handler {
             return Ok(());
         };
         // Replaces the previous log: 2006 kept adding observers instead.
-        self.log = match RewardLog::create(dir, name, self.id) {
+        self.log = match RewardLog::create(dir, name, self.id, &self.disk) {
             Ok(log) => {
                 info!(agent = ?name, path = %log.path().display(), "START_LOG: reward log");
                 Some(log)
             }
             Err(e) => {
-                warn!(agent = ?name, dir = %dir.display(), cause = %e, "cannot create the reward log");
+                match quota_exceeded(&e) {
+                    // Rate-limited: a loop of START_LOGs past the quota
+                    // must not flood the log.
+                    Some(quota) => {
+                        let dir = dir.display().to_string();
+                        self.disk.quota().warn("reward log", &dir, &quota);
+                    }
+                    None => {
+                        warn!(agent = ?name, dir = %dir.display(), cause = %e, "cannot create the reward log");
+                    }
+                }
                 None
             }
         };

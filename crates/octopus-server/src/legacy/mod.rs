@@ -144,6 +144,7 @@ impl LegacyListener {
                 _shutdown_complete: shared.shutdown_complete_tx.clone(),
                 _permit: permit,
                 log: None,
+                disk: shared.config.disk_quota.session(),
             };
             tokio::spawn(
                 async move {
