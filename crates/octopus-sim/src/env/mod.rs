@@ -149,26 +149,33 @@ impl Env {
         options: &ResetOptions,
     ) -> Result<ResetInfo, EnvError> {
         self.check_options(options)?;
-        match seed {
-            Some(s) => {
-                self.seed = s;
-                self.episode = 0;
-            }
-            None if self.has_reset => self.episode += 1,
-            None => {}
-        }
-        self.has_reset = true;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(self.episode);
+        // NOTE: nothing of the env changes until the new episode's state is known to fit the
+        // observation bounds: the seed, the counter and the state are computed first and
+        // committed at the end, so a refused reset leaves the env as it was.
+        let (seed, episode) = match seed {
+            Some(s) => (s, 0),
+            None if self.has_reset => (self.seed, self.episode + 1),
+            None => (self.seed, self.episode),
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(episode);
         let rand = self.scene.randomize;
         let drawn_angle = rand.base_angle.map(|[lo, hi]| uniform(&mut rng, lo, hi));
         let angle = options.base_angle.or(drawn_angle).unwrap_or(0.0);
 
-        self.y.copy_from_slice(&self.initial);
-        self.rotate_arm(angle);
+        // `y_prev` is scratch between steps: the candidate state is built there.
+        let mut y = std::mem::take(&mut self.y_prev);
+        y.copy_from_slice(&self.initial);
+        rotate_arm(
+            &mut y,
+            self.dynamics.base.center,
+            self.dynamics.layout.compartments,
+            angle,
+        );
         let layout = self.dynamics.layout;
-        match &mut self.tracker {
-            Tracker::Food(t) => {
+        let mut targets = None;
+        match &self.tracker {
+            Tracker::Food(_) => {
                 let TaskSpec::Food(task) = &self.scene.task else {
                     unreachable!("tracker follows the task")
                 };
@@ -176,10 +183,9 @@ impl Env {
                     let drawn = offset(&mut rng, rand.food_offset, food.position);
                     let p = options.food_positions.as_ref().map_or(drawn, |ps| ps[k]);
                     let o = layout.food_offset(k);
-                    self.y[o] = p[0];
-                    self.y[o + 1] = p[1];
+                    y[o] = p[0];
+                    y[o + 1] = p[1];
                 }
-                t.reset();
             }
             Tracker::Target(t) => {
                 let drawn: Vec<[f64; 2]> = t
@@ -187,10 +193,21 @@ impl Env {
                     .iter()
                     .map(|p| offset(&mut rng, rand.target_offset, *p))
                     .collect();
-                let positions = options.target_positions.as_ref().unwrap_or(&drawn);
-                t.reset(positions);
+                targets = Some(options.target_positions.clone().unwrap_or(drawn));
             }
         }
+        if let Err(e) = self.check_bounds(&y, targets.as_deref(), options) {
+            self.y_prev = y;
+            return Err(e);
+        }
+        self.y_prev = std::mem::replace(&mut self.y, y);
+        match &mut self.tracker {
+            Tracker::Food(t) => t.reset(),
+            Tracker::Target(t) => t.reset(targets.as_deref().unwrap_or_default()),
+        }
+        self.seed = seed;
+        self.episode = episode;
+        self.has_reset = true;
         self.dynamics.bodies.active.fill(true);
         self.dynamics.activation.fill(0.0);
         self.elapsed = 0;
@@ -199,6 +216,73 @@ impl Env {
             seed: self.seed,
             episode: self.episode,
         })
+    }
+
+    /// Refuses a reset whose state would put a value outside the declared observation bounds
+    /// (the scene's `divergence_bound`) on the wire; targets are held to them too, as they may
+    /// become part of the observation. The scene's own draws are checked by scene validation,
+    /// so a refusal names the option responsible.
+    fn check_bounds(
+        &self,
+        y: &[f64],
+        targets: Option<&[[f64; 2]]>,
+        o: &ResetOptions,
+    ) -> Result<(), EnvError> {
+        let bound = self.scene.divergence_bound;
+        let outside = |v: f64| !v.is_finite() || v.abs() > bound;
+        let refuse = |field: &str, what: String| EnvError::InvalidOptions {
+            field: field.to_string(),
+            reason: format!(
+                "{what} lies outside the observation bounds [-{bound:?}, {bound:?}] (the scene's \
+                 divergence_bound)"
+            ),
+        };
+        let layout = self.dynamics.layout;
+        if let Some(i) = y.iter().position(|&v| outside(v)) {
+            let food = (0..layout.food).find(|&k| {
+                let at = layout.food_offset(k);
+                (at..at + 4).contains(&i)
+            });
+            return Err(match (food, o.base_angle, &o.food_positions) {
+                (Some(k), _, Some(ps)) => refuse(
+                    "food_positions",
+                    format!("position {k} = [{:?}, {:?}]", ps[k][0], ps[k][1]),
+                ),
+                (None, Some(a), _) if i == 0 => refuse(
+                    "base_angle",
+                    format!("{a:?} turns the base angle to {:?}, which", y[0]),
+                ),
+                (None, Some(a), _) => refuse(
+                    "base_angle",
+                    format!(
+                        "{a:?} turns the arm until observation value {i} = {:?}, which",
+                        y[i]
+                    ),
+                ),
+                _ => refuse(
+                    "(scene)",
+                    format!(
+                        "the scene's own reset puts observation value {i} at {:?}, which",
+                        y[i]
+                    ),
+                ),
+            });
+        }
+        if let Some(ts) = targets {
+            if let Some(k) = ts.iter().position(|p| outside(p[0]) || outside(p[1])) {
+                let field = if o.target_positions.is_some() {
+                    "target_positions"
+                } else {
+                    "(scene)"
+                };
+                let p = ts[k];
+                return Err(refuse(
+                    field,
+                    format!("position {k} = [{:?}, {:?}]", p[0], p[1]),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check_options(&self, o: &ResetOptions) -> Result<(), EnvError> {
@@ -236,23 +320,6 @@ impl Env {
             }
         }
         Ok(())
-    }
-
-    /// Turns the arm (not the food) rigidly by `angle` about the base centre.
-    fn rotate_arm(&mut self, angle: f64) {
-        if angle == 0.0 {
-            return;
-        }
-        let (s, c) = angle.sin_cos();
-        let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
-        let center = self.dynamics.base.center;
-        self.y[0] += angle;
-        for slot in 0..2 * self.dynamics.layout.compartments {
-            let o = 2 + 4 * slot;
-            let p = center + rot(Vec2::new(self.y[o], self.y[o + 1]) - center);
-            let v = rot(Vec2::new(self.y[o + 2], self.y[o + 3]));
-            self.y[o..o + 4].copy_from_slice(&[p.x, p.y, v.x, v.y]);
-        }
     }
 
     fn check_action(&self, action: &[f64]) -> Result<(), EnvError> {
@@ -382,6 +449,22 @@ impl Env {
                 (reward, t.done())
             }
         }
+    }
+}
+
+/// Turns the arm (not the food) of state `y` rigidly by `angle` about the base centre.
+fn rotate_arm(y: &mut [f64], center: Vec2, compartments: usize, angle: f64) {
+    if angle == 0.0 {
+        return;
+    }
+    let (s, c) = angle.sin_cos();
+    let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
+    y[0] += angle;
+    for slot in 0..2 * compartments {
+        let o = 2 + 4 * slot;
+        let p = center + rot(Vec2::new(y[o], y[o + 1]) - center);
+        let v = rot(Vec2::new(y[o + 2], y[o + 3]));
+        y[o..o + 4].copy_from_slice(&[p.x, p.y, v.x, v.y]);
     }
 }
 

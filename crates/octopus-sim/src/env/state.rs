@@ -95,6 +95,7 @@ impl Env {
         if let Some(i) = s.activations.iter().position(|a| !(0.0..=1.0).contains(a)) {
             return Err(bad("activations", format!("value {i} is not in [0, 1]")));
         }
+        self.check_counters(s)?;
         let t = &s.task;
         match &self.tracker {
             Tracker::Food(f) => {
@@ -111,6 +112,21 @@ impl Env {
                 if t.targets.iter().flatten().any(|x| !x.is_finite()) {
                     return Err(bad("task.targets", "positions must be finite".into()));
                 }
+                // Held to the observation bounds like the state: targets may become part of
+                // the observation.
+                if let Some(k) = t
+                    .targets
+                    .iter()
+                    .position(|p| p.iter().any(|x| x.abs() > bound))
+                {
+                    return Err(bad(
+                        "task.targets",
+                        format!(
+                            "position {k} = {:?} exceeds the divergence bound {bound:?}",
+                            t.targets[k]
+                        ),
+                    ));
+                }
                 if let Some(i) = (0..g.node_count()).find(|&i| t.progress[i] > g.max_progress(i)) {
                     return Err(bad(
                         "task.progress",
@@ -120,5 +136,42 @@ impl Env {
             }
         }
         Ok(())
+    }
+
+    /// The counters must describe an episode this env could be in: a counter that wrapped or
+    /// ran past the time limit would never truncate the episode.
+    fn check_counters(&self, s: &EnvState) -> Result<(), EnvError> {
+        let bad = |field: &str, reason: String| EnvError::InvalidState {
+            field: field.to_string(),
+            reason,
+        };
+        let limit = self.scene.task.time_limit();
+        let steps = s.elapsed_steps;
+        match s.status {
+            EpisodeStatus::NotStarted if steps != 0 => Err(bad(
+                "elapsed_steps",
+                format!("is {steps} with status not_started: an episode that has not started has taken no step (expected 0)"),
+            )),
+            EpisodeStatus::Running if steps >= limit => Err(bad(
+                "elapsed_steps",
+                format!(
+                    "is {steps} with status running: a running episode has taken fewer steps than \
+                     the time limit {limit} (it is over at {limit})"
+                ),
+            )),
+            EpisodeStatus::Over if steps > limit => Err(bad(
+                "elapsed_steps",
+                format!("is {steps}, more than the time limit {limit} of this scene"),
+            )),
+            _ if s.episode == u64::MAX => Err(bad(
+                "episode",
+                format!(
+                    "is {}: the next reset would have no episode number left (at most {})",
+                    u64::MAX,
+                    u64::MAX - 1
+                ),
+            )),
+            _ => Ok(()),
+        }
     }
 }

@@ -18,7 +18,8 @@ impl Scene {
         self.validate_integrator()?;
         self.validate_arm()?;
         self.validate_task()?;
-        self.validate_randomization()
+        self.validate_randomization()?;
+        self.validate_bounds()
     }
 
     fn validate_constants(&self) -> Result<(), SceneError> {
@@ -170,6 +171,132 @@ impl Scene {
             }
         }
         Ok(())
+    }
+}
+
+/// Which values of a scene reach the observation, for [`Scene::validate_bounds`].
+struct Bounds {
+    bound: f64,
+}
+
+impl Bounds {
+    /// Refuses the bound if `value` (of `what`) lies outside `[-bound, bound]`.
+    fn holds(&self, what: impl FnOnce() -> String, value: f64) -> Result<(), SceneError> {
+        if value.abs() <= self.bound {
+            return Ok(());
+        }
+        Err(SceneError::invalid(
+            "divergence_bound",
+            format!("{:?}", self.bound),
+            format!(
+                "the observation bounds [-bound, bound] must hold every value a reset puts on \
+                 the wire, but {} is {value:?}",
+                what()
+            ),
+        ))
+    }
+
+    /// Both coordinates of `p + [lo, hi]` per axis (the extremes of a uniform offset).
+    fn holds_box(&self, what: &str, p: [f64; 2], b: Option<OffsetBox>) -> Result<(), SceneError> {
+        let b = b.unwrap_or(OffsetBox {
+            x: [0.0, 0.0],
+            y: [0.0, 0.0],
+        });
+        for (i, range) in [b.x, b.y].into_iter().enumerate() {
+            for d in range {
+                self.holds(
+                    || format!("{what}[{i}] (with its random offset {d:?})"),
+                    p[i] + d,
+                )?;
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Scene {
+    /// The declared observation bounds (`±divergence_bound`, also the divergence test) must
+    /// hold the initial state and every state the scene's randomisation can draw; targets are
+    /// held to them too, as they may become part of the observation. A turning base is checked
+    /// conservatively: a node keeps its distance to the base centre, so each coordinate stays
+    /// within `|centre| + distance`.
+    fn validate_bounds(&self) -> Result<(), SceneError> {
+        let b = Bounds {
+            bound: self.divergence_bound,
+        };
+        let pairs = &self.arm.pairs;
+        let (upper, lower) = (v2(pairs[0].upper.position), v2(pairs[0].lower.position));
+        // As `forces::base::Base::new` computes the initial base angle.
+        let center = (upper + lower) * 0.5;
+        let u = upper - center;
+        let theta0 = u.y.atan2(u.x);
+        let turn = self.randomize.base_angle.unwrap_or([0.0, 0.0]);
+        for d in turn {
+            b.holds(
+                || format!("the base angle (with its random turn {d:?})"),
+                theta0 + d,
+            )?;
+        }
+        let turns = turn != [0.0, 0.0];
+        for (j, pair) in pairs.iter().enumerate().skip(1) {
+            for (side, n) in [("upper", &pair.upper), ("lower", &pair.lower)] {
+                let at = format!("arm.pairs[{j}].{side}");
+                for i in 0..2 {
+                    b.holds(|| format!("{at}.position[{i}]"), n.position[i])?;
+                    b.holds(|| format!("{at}.velocity[{i}]"), n.velocity[i])?;
+                }
+                if turns {
+                    let reach = (v2(n.position) - center).norm();
+                    for i in 0..2 {
+                        b.holds(
+                            || format!("{at}.position[{i}] turned about the base (at most)"),
+                            center[i].abs() + reach,
+                        )?;
+                    }
+                    b.holds(|| format!("{at}.speed"), v2(n.velocity).norm())?;
+                }
+            }
+        }
+        match &self.task {
+            TaskSpec::Food(f) => {
+                for (k, food) in f.food.iter().enumerate() {
+                    let at = format!("task.food[{k}]");
+                    b.holds_box(
+                        &format!("{at}.position"),
+                        food.position,
+                        self.randomize.food_offset,
+                    )?;
+                    for i in 0..2 {
+                        b.holds(|| format!("{at}.velocity[{i}]"), food.velocity[i])?;
+                    }
+                }
+            }
+            TaskSpec::Target(t) => {
+                let mut targets = Vec::new();
+                target_positions("task.objective", &t.objective, &mut targets);
+                for (at, p) in targets {
+                    b.holds_box(&format!("{at}.position"), p, self.randomize.target_offset)?;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Every target of an objective tree with its path.
+fn target_positions(at: &str, o: &Objective, out: &mut Vec<(String, [f64; 2])>) {
+    match o {
+        Objective::Target(t) => out.push((format!("{at}.target"), t.position)),
+        Objective::Sequence(children) | Objective::Choice(children) => {
+            let kind = if matches!(o, Objective::Sequence(_)) {
+                "sequence"
+            } else {
+                "choice"
+            };
+            for (i, ch) in children.iter().enumerate() {
+                target_positions(&format!("{at}.{kind}[{i}]"), ch, out);
+            }
+        }
     }
 }
 
