@@ -11,6 +11,8 @@
 //! - [`server`]: the accept loop ([`server::run`]) and the per-connection handler.
 //! - [`connection`]: line framing with a length cap.
 //! - [`protocol`]: the wire types (requests, replies, errors), defined once.
+//! - [`strict`]: reading them from JSON with objects as objects (no
+//!   array-for-struct leniency).
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: the per-session simulation thread and its handle.
 //! - [`batch`]: several environments in one session, stepped in parallel on
@@ -51,6 +53,7 @@ pub mod server;
 pub mod session;
 pub mod shutdown;
 pub mod sim_pool;
+pub mod strict;
 
 pub use error::{Error, ErrorCode, ProtoError};
 pub use limits::Config;

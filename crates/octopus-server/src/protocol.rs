@@ -206,12 +206,14 @@ pub(crate) fn json_kind(v: &Value) -> &'static str {
 }
 
 /// Deserializes a command's `data` into its type, mapping serde's message
-/// (which names the unknown or mistyped field) to `bad_request`.
-pub(crate) fn parse_data<T: serde::de::DeserializeOwned>(
+/// (which names the unknown or mistyped field) to `bad_request`. Read
+/// through [`crate::strict`]: wherever the protocol documents an object, an
+/// array is refused, at every level.
+pub(crate) fn parse_data<T: serde::de::DeserializeOwned + Serialize>(
     command: &str,
     data: Map<String, Value>,
 ) -> Result<T, ProtoError> {
-    serde_json::from_value(Value::Object(data))
+    crate::strict::from_value(&Value::Object(data))
         .map_err(|e| ProtoError::bad_request(format!("invalid `{command}` data: {e}")))
 }
 

@@ -139,12 +139,7 @@ fn build_scene(
             ProtoError::internal(format!("the server's default scene is unusable: {e}"))
         })?,
         Some(SceneRef::Name(name)) => builtin(&name, config)?,
-        Some(SceneRef::Inline(map)) => Scene::from_json_value(Value::Object(map)).map_err(|e| {
-            ProtoError::new(
-                ErrorCode::InvalidScene,
-                format!("invalid inline scene: {e}"),
-            )
-        })?,
+        Some(SceneRef::Inline(map)) => inline_scene(map)?,
     };
     if let Some(overrides) = overrides {
         scene.apply_overrides(overrides).map_err(|e| {
@@ -153,6 +148,23 @@ fn build_scene(
     }
     check_limits(&scene, config)?;
     Ok(scene)
+}
+
+/// Parses and validates an inline scene. Read through [`crate::strict`], as
+/// the rest of the request was: the scene's objects must be objects.
+fn inline_scene(map: serde_json::Map<String, Value>) -> Result<Scene, ProtoError> {
+    let scene = crate::strict::from_value::<Scene>(&Value::Object(map))
+        .map_err(|e| octopus_sim::SceneError::Parse {
+            format: "json",
+            message: e.to_string(),
+        })
+        .and_then(|scene| scene.validate().map(|()| scene));
+    scene.map_err(|e| {
+        ProtoError::new(
+            ErrorCode::InvalidScene,
+            format!("invalid inline scene: {e}"),
+        )
+    })
 }
 
 /// Looks a name up among the built-in scenes only: no name ever reaches
