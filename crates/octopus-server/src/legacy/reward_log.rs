@@ -132,7 +132,7 @@ mod tests {
             "-0.01 5.0 7.0 \n-0.01 "
         );
         assert_eq!(std::fs::read_to_string(again_path).unwrap(), "1.0 \n");
-        assert_eq!(share.used().bytes, 25);
+        assert_eq!(share.used().bytes, 26);
         assert_eq!(share.used().files, 2);
     }
 
