@@ -13,6 +13,8 @@
 //! - [`server`]: the accept loop ([`server::run`]) and the per-connection handler.
 //! - [`connection`]: line framing with a length cap.
 //! - [`protocol`]: the wire types (requests, replies, errors), defined once.
+//! - [`strict`]: reading them from JSON with objects as objects (no
+//!   array-for-struct leniency).
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: a session's environment and the handle its connection works it through.
 //! - [`exec`]: the executor: worker threads, a fair queue of sliced work, cancellation.
@@ -24,6 +26,8 @@
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
 //! - [`evaluate`]: competition evaluation mode (suite, seeds, results log, scores).
 //! - [`record`]: recording episodes into the operator's directory.
+//! - [`disk_quota`]: the budget of bytes and files that recordings and the
+//!   legacy reward logs share, and collision-free file names.
 //!
 //! ```no_run
 //! # async fn demo() -> Result<(), octopus_server::Error> {
@@ -42,6 +46,7 @@ pub mod batch;
 pub mod budget;
 pub mod command;
 pub mod connection;
+pub mod disk_quota;
 pub mod error;
 pub mod escape;
 pub mod evaluate;
@@ -56,6 +61,7 @@ pub mod record;
 pub mod server;
 pub mod session;
 pub mod shutdown;
+pub mod strict;
 
 pub use error::{Error, ErrorCode, ProtoError};
 pub use limits::Config;

@@ -220,6 +220,11 @@ pub struct Config {
     /// Connections that may wait to authenticate at once (default:
     /// [`DEFAULT_MAX_UNAUTHENTICATED`]).
     pub max_unauthenticated: usize,
+    /// The budget of bytes and files that recordings and the legacy reward
+    /// logs share (default: [`DiskLimits::default`](crate::disk_quota::DiskLimits),
+    /// 4 GiB and 50,000 files, a session an eighth of each). Clones of the
+    /// configuration share one budget, so the whole server draws on it.
+    pub disk_quota: crate::disk_quota::DiskQuota,
 }
 
 impl Default for Config {
@@ -245,6 +250,7 @@ impl Default for Config {
             write_timeout: Duration::from_secs(DEFAULT_WRITE_TIMEOUT_S),
             auth_timeout: Duration::from_secs(DEFAULT_AUTH_TIMEOUT_S),
             max_unauthenticated: DEFAULT_MAX_UNAUTHENTICATED,
+            disk_quota: crate::disk_quota::DiskQuota::default(),
         }
     }
 }
@@ -268,6 +274,7 @@ impl Config {
                 ));
             }
         }
+        self.disk_quota.limits().validate()?;
         if self.max_connections == 0 {
             return Err("max_connections must be at least 1".to_string());
         }

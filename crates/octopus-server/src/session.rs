@@ -50,6 +50,9 @@ pub struct Session {
     /// The longest request line this session accepts (raised by `make` for a batch whose
     /// `step` lines are long).
     pub max_line: usize,
+    /// This session's share of the disk quota, kept across `make`s so a new
+    /// environment does not bring a fresh share.
+    pub disk: crate::disk_quota::SessionShare,
 }
 
 impl Session {
@@ -57,7 +60,6 @@ impl Session {
     pub fn new(id: u64, config: Arc<Config>) -> Session {
         Session {
             id,
-            config,
             env: None,
             clamp_actions: false,
             batch: None,
@@ -66,6 +68,8 @@ impl Session {
             step_ns: 0.0,
             unit_ns: 0.0,
             max_line: crate::limits::MAX_LINE_BYTES,
+            disk: config.disk_quota.session(),
+            config,
         }
     }
 

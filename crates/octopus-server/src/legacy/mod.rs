@@ -136,6 +136,7 @@ impl LegacyListener {
                 shutdown: shared.tasks.shutdown(),
                 _permit: permit,
                 log: None,
+                disk: shared.config.disk_quota.session(),
             };
             // Legacy connections have their own numbering; keep their task ids apart.
             shared.tasks.spawn(
