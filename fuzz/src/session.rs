@@ -101,7 +101,7 @@ async fn request(ctx: &Context<'_>, line: &str) -> bool {
             let before = snapshot(ctx.sim).await;
             let out = match command.apply(ctx).await {
                 Ok(body) => {
-                    if let ReplyBody::Make(SpecReply { spec }) = &body {
+                    if let ReplyBody::Make(SpecReply { spec, .. }) = &body {
                         keep_open &= spec.steps_per_action <= MAX_STEPS_PER_ACTION;
                     }
                     Reply::ok(id, body)

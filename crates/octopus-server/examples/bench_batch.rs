@@ -8,6 +8,9 @@
 //!     --bin target/release/octopus --threads 1,2 --counts 1,8,64 --seconds 2 --rounds 5
 //! ```
 //!
+//! `--encoding f64` makes the batches with the compact encoding (PROTOCOL.md 4.12) and sends
+//! the actions as one base64 string, as the Python client does.
+//!
 //! It starts one `BIN serve --port 0 --sim-threads T` per thread count and,
 //! `--rounds` times over, for each N and each server in turn (interleaved, so
 //! that a change in the machine's load hits every cell alike), makes a batch
@@ -34,6 +37,7 @@ struct Args {
     scene: String,
     depth: usize,
     rounds: usize,
+    encoding: String,
 }
 
 fn parse_args() -> Result<Args, String> {
@@ -45,6 +49,7 @@ fn parse_args() -> Result<Args, String> {
         scene: "food".into(),
         depth: 1,
         rounds: 3,
+        encoding: "json".into(),
     };
     let list = |v: &str| -> Result<Vec<usize>, String> {
         v.split(',')
@@ -62,6 +67,7 @@ fn parse_args() -> Result<Args, String> {
             "--scene" => args.scene = value,
             "--depth" => args.depth = value.parse().map_err(|e| format!("{e}"))?,
             "--rounds" => args.rounds = value.parse().map_err(|e| format!("{e}"))?,
+            "--encoding" => args.encoding = value,
             other => return Err(format!("unknown flag {other}")),
         }
     }
@@ -162,9 +168,12 @@ fn measure(
     count: usize,
     seconds: f64,
     depth: usize,
+    encoding: &str,
 ) -> Result<f64, String> {
     let mut c = Conn::open(addr)?;
-    let made = c.request(json!({"type": "make", "data": {"scene": scene, "count": count}}))?;
+    let made = c.request(
+        json!({"type": "make", "data": {"scene": scene, "count": count, "encoding": encoding}}),
+    )?;
     let n = made["data"]["spec"]["action_space"]["shape"][0]
         .as_u64()
         .ok_or("no action shape")? as usize;
@@ -183,10 +192,21 @@ fn measure(
                 .collect()
         })
         .collect();
-    let line = format!(
-        "{}\n",
-        json!({"type": "step", "data": {"actions": actions}})
-    );
+    let line = if encoding == "json" {
+        format!(
+            "{}\n",
+            json!({"type": "step", "data": {"actions": actions}})
+        )
+    } else {
+        use base64::Engine;
+        let bytes: Vec<u8> = actions
+            .iter()
+            .flatten()
+            .flat_map(|x| x.to_le_bytes())
+            .collect();
+        let text = base64::engine::general_purpose::STANDARD.encode(bytes);
+        format!("{}\n", json!({"type": "step", "data": {"actions": text}}))
+    };
     let line = line.as_bytes();
     let mut done_before = vec![false; count];
     let mut round = |c: &mut Conn, count_steps: bool| -> Result<usize, String> {
@@ -244,7 +264,14 @@ fn main() {
         for (k, &count) in args.counts.iter().enumerate() {
             for (t, server) in servers.iter().enumerate() {
                 let threads = args.threads[t];
-                match measure(&server.addr, &args.scene, count, args.seconds, args.depth) {
+                match measure(
+                    &server.addr,
+                    &args.scene,
+                    count,
+                    args.seconds,
+                    args.depth,
+                    &args.encoding,
+                ) {
                     Ok(rate) => {
                         eprintln!(
                             "round {round}, threads {threads}, N {count}: {rate:.0} env-steps/s"

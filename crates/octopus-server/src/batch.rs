@@ -8,6 +8,7 @@
 //! [`crate::sim_pool`]; each also writes its observation as JSON there, so
 //! serialising the bulk of the reply is not left to one thread.
 
+use crate::encoding::{Encoding, Observations};
 use crate::error::{ErrorCode, ProtoError};
 use crate::protocol::{encode_observation, AutoresetMode, BatchStepInfo, BatchStepReply};
 use octopus_sim::{Env, EnvSpec, EpisodeStatus, ResetInfo, ResetOptions, Scene, StepInfo};
@@ -21,12 +22,15 @@ use std::sync::Arc;
 pub struct Batch {
     envs: Vec<Env>,
     autoreset: AutoresetMode,
+    encoding: Encoding,
     /// `None`: step one environment after another on the session thread.
     pool: Option<Arc<ThreadPool>>,
 }
 
-/// What one environment contributes to a batched `step` reply.
-type EnvStep = Result<(Box<RawValue>, f64, bool, bool, BatchStepInfo), StepError>;
+/// What one environment contributes to a batched `step` reply: its
+/// observation as JSON (`None` in a packed encoding, which is written for
+/// all environments at once), reward, terminated, truncated and info.
+type EnvStep = Result<(Option<Box<RawValue>>, f64, bool, bool, BatchStepInfo), StepError>;
 
 /// Why one environment's part of a step failed (a bug: see [`Batch::run`]).
 #[derive(Debug, thiserror::Error)]
@@ -38,11 +42,13 @@ enum StepError {
 }
 
 impl Batch {
-    /// `count` (at least 1) fresh environments of `scene`.
+    /// `count` (at least 1) fresh environments of `scene`, whose replies
+    /// use `encoding`.
     pub fn new(
         scene: Scene,
         count: usize,
         autoreset: AutoresetMode,
+        encoding: Encoding,
         pool: Option<Arc<ThreadPool>>,
     ) -> Result<Batch, octopus_sim::SceneError> {
         let first = Env::new(scene)?;
@@ -53,6 +59,7 @@ impl Batch {
         Ok(Batch {
             envs,
             autoreset,
+            encoding,
             pool,
         })
     }
@@ -82,39 +89,64 @@ impl Batch {
         &self.envs
     }
 
-    /// A copy of every environment's current observation.
-    pub fn observations(&self) -> Vec<Vec<f64>> {
-        self.envs.iter().map(|e| e.observation().to_vec()).collect()
+    /// The encoding of the batch's replies.
+    pub fn encoding(&self) -> Encoding {
+        self.encoding
+    }
+
+    /// Every environment's current observation, in the batch's encoding.
+    pub fn observations(&self) -> Result<Observations, ProtoError> {
+        self.encoding
+            .observations(self.envs.iter().map(|e| e.observation()))
     }
 
     /// Resets environment `i` with `seeds[i]` (`None` = keep its seed in
-    /// force), all with the same `options`.
+    /// force), all with the same `options`; with a `mask`, only the
+    /// environments whose entry is `true` (the others' infos are `None`).
     pub fn reset(
         &mut self,
         seeds: &[Option<u64>],
+        mask: Option<&[bool]>,
         options: &ResetOptions,
-    ) -> Result<Vec<ResetInfo>, ProtoError> {
-        if seeds.len() != self.envs.len() {
+    ) -> Result<Vec<Option<ResetInfo>>, ProtoError> {
+        let n = self.envs.len();
+        if seeds.len() != n {
             return Err(ProtoError::bad_request(format!(
-                "seeds has {} entries, expected {} (one per environment)",
+                "seeds has {} entries, expected {n} (one per environment)",
                 seeds.len(),
-                self.envs.len()
             )));
         }
+        if let Some(mask) = mask {
+            check_mask(mask, seeds)?;
+        }
+        let chosen = |i: usize| mask.map_or(true, |m| m[i]);
+        let Some(first) = (0..n).find(|&i| chosen(i)) else {
+            return Ok(vec![None; n]);
+        };
         // Whether options fit depends only on the scene, which all share:
-        // try them on a copy of environment 0 so that a refusal changes
-        // nothing, then the others cannot fail.
-        let mut probe = self.envs[0].clone();
-        let first = probe.reset(seeds[0], options)?;
-        self.envs[0] = probe;
-        let rest = self.run(1, |env, i| env.reset(seeds[i], options))?;
-        Ok(std::iter::once(first).chain(rest).collect())
+        // try them on a copy of the first chosen environment so that a
+        // refusal changes nothing, then the others cannot fail.
+        let mut probe = self.envs[first].clone();
+        let first_info = probe.reset(seeds[first], options)?;
+        self.envs[first] = probe;
+        let rest = self.run(first + 1, |env, i| {
+            if chosen(i) {
+                env.reset(seeds[i], options).map(Some)
+            } else {
+                Ok(None)
+            }
+        })?;
+        let mut infos = vec![None; first];
+        infos.push(Some(first_info));
+        infos.extend(rest);
+        Ok(infos)
     }
 
     /// Steps environment `i` with `actions[i * A .. (i + 1) * A]` (`A` the
     /// action length; the caller has validated every value). With
     /// `next_step` autoreset an environment whose episode ended is reset
-    /// instead and its action ignored.
+    /// instead and its action ignored; with `same_step` an environment whose
+    /// episode this step ends is reset right after it.
     pub fn step(&mut self, actions: &[f64]) -> Result<BatchStepReply, ProtoError> {
         let a = self.spec().action_space.shape.iter().product::<usize>();
         if actions.len() != a * self.envs.len() {
@@ -126,7 +158,10 @@ impl Batch {
         }
         for (i, env) in self.envs.iter().enumerate() {
             match (env.status(), self.autoreset) {
-                (EpisodeStatus::Running, _) | (EpisodeStatus::Over, AutoresetMode::NextStep) => {}
+                // NOTE: a `same_step` environment is never over between
+                // steps; should one be, it is reset as in `next_step`.
+                (EpisodeStatus::Running, _)
+                | (EpisodeStatus::Over, AutoresetMode::NextStep | AutoresetMode::SameStep) => {}
                 (EpisodeStatus::NotStarted, _) => {
                     return Err(ProtoError::new(
                         ErrorCode::NoEpisode,
@@ -144,22 +179,31 @@ impl Batch {
                 }
             }
         }
-        let steps = self.run(0, |env, i| step_one(env, &actions[i * a..(i + 1) * a]))?;
+        let (autoreset, encoding) = (self.autoreset, self.encoding);
+        let steps = self.run(0, |env, i| {
+            step_one(env, &actions[i * a..(i + 1) * a], autoreset, encoding)
+        })?;
         let n = steps.len();
+        let mut rows = Vec::with_capacity(if encoding.is_packed() { 0 } else { n });
         let mut reply = BatchStepReply {
-            observations: Vec::with_capacity(n),
+            observations: Observations::Rows(Vec::new()),
             rewards: Vec::with_capacity(n),
             terminated: Vec::with_capacity(n),
             truncated: Vec::with_capacity(n),
             infos: Vec::with_capacity(n),
         };
         for (obs, reward, terminated, truncated, info) in steps {
-            reply.observations.push(obs);
+            rows.extend(obs);
             reply.rewards.push(reward);
             reply.terminated.push(terminated);
             reply.truncated.push(truncated);
             reply.infos.push(info);
         }
+        reply.observations = if encoding.is_packed() {
+            self.observations()?
+        } else {
+            Observations::Rows(rows)
+        };
         Ok(reply)
     }
 
@@ -204,10 +248,37 @@ impl Batch {
     }
 }
 
+/// Refuses a reset `mask` of the wrong length, and a seed for an
+/// environment the mask leaves alone (it would be silently ignored).
+fn check_mask(mask: &[bool], seeds: &[Option<u64>]) -> Result<(), ProtoError> {
+    if mask.len() != seeds.len() {
+        return Err(ProtoError::bad_request(format!(
+            "mask has {} entries, expected {} (one per environment)",
+            mask.len(),
+            seeds.len()
+        )));
+    }
+    match mask.iter().zip(seeds).position(|(m, s)| !m && s.is_some()) {
+        Some(i) => Err(ProtoError::bad_request(format!(
+            "seeds[{i}] is {} but mask[{i}] is false: only the environments being reset \
+             take a seed (send null)",
+            seeds[i].unwrap_or_default()
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// One environment's part of a batched step: a step, or the reset that
 /// `next_step` autoreset does instead (Gymnasium: reward 0, not
-/// terminated, not truncated, the reset's observation).
-fn step_one(env: &mut Env, action: &[f64]) -> EnvStep {
+/// terminated, not truncated, the reset's observation); with `same_step`,
+/// a step that ends the episode is followed by the reset, the ending
+/// observation going into the info.
+fn step_one(
+    env: &mut Env,
+    action: &[f64],
+    autoreset: AutoresetMode,
+    encoding: Encoding,
+) -> EnvStep {
     if env.status() == EpisodeStatus::Over {
         let reset = env.reset(None, &ResetOptions::default())?;
         let info = BatchStepInfo {
@@ -218,16 +289,22 @@ fn step_one(env: &mut Env, action: &[f64]) -> EnvStep {
                 reason: None,
             },
             autoreset: Some(reset),
+            final_observation: None,
         };
-        return Ok((observation(env)?, 0.0, false, false, info));
+        return Ok((observation(env, encoding)?, 0.0, false, false, info));
     }
     let out = env.step(action)?;
-    let info = BatchStepInfo {
+    let mut info = BatchStepInfo {
         step: out.info,
         autoreset: None,
+        final_observation: None,
     };
+    if autoreset == AutoresetMode::SameStep && (out.terminated || out.truncated) {
+        info.final_observation = Some(encoding.observation_of(env.observation()));
+        info.autoreset = Some(env.reset(None, &ResetOptions::default())?);
+    }
     Ok((
-        observation(env)?,
+        observation(env, encoding)?,
         out.reward,
         out.terminated,
         out.truncated,
@@ -236,7 +313,12 @@ fn step_one(env: &mut Env, action: &[f64]) -> EnvStep {
 }
 
 /// The environment's observation, written as JSON on the worker that
-/// stepped it.
-fn observation(env: &Env) -> Result<Box<RawValue>, StepError> {
-    encode_observation(env.observation()).map_err(StepError::Encode)
+/// stepped it; `None` in a packed encoding.
+fn observation(env: &Env, encoding: Encoding) -> Result<Option<Box<RawValue>>, StepError> {
+    if encoding.is_packed() {
+        return Ok(None);
+    }
+    encode_observation(env.observation())
+        .map(Some)
+        .map_err(StepError::Encode)
 }

@@ -11,6 +11,7 @@
 //! - [`server`]: the accept loop ([`server::run`]) and the per-connection handler.
 //! - [`connection`]: line framing with a length cap.
 //! - [`protocol`]: the wire types (requests, replies, errors), defined once.
+//! - [`encoding`]: the compact base64 form of observations and actions.
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: the per-session simulation thread and its handle.
 //! - [`batch`]: several environments in one session, stepped in parallel on
@@ -36,6 +37,7 @@ compile_error!("the `fault-injection` feature is for debug test builds only");
 pub mod batch;
 pub mod command;
 pub mod connection;
+pub mod encoding;
 pub mod error;
 pub mod evaluate;
 #[cfg(feature = "fault-injection")]

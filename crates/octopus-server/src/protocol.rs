@@ -7,6 +7,7 @@
 //! [`Request::parse`].
 
 use crate::command::Command;
+use crate::encoding::{Encoding, Observation, Observations};
 use crate::error::{ErrorCode, ProtoError};
 use crate::limits::MAX_ID_BYTES;
 use octopus_sim::{EnvSpec, EnvState, ResetInfo, ResetOptions, StepInfo};
@@ -36,6 +37,9 @@ pub const CAPABILITIES: &[&str] = &[
     "spec",
     "pipelining",
     "batch",
+    "encoding",
+    "same_step_autoreset",
+    "partial_reset",
 ];
 
 /// The capability a server started with `--record-dir` adds to [`CAPABILITIES`]
@@ -277,6 +281,10 @@ pub struct MakeRequest {
     /// How a batch restarts finished episodes; only with `count`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub autoreset: Option<AutoresetMode>,
+    /// How observations (and base64 actions) are encoded (PROTOCOL.md
+    /// 4.12); `None` = JSON arrays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<Encoding>,
 }
 
 /// How a batch restarts environments whose episode ended.
@@ -291,6 +299,11 @@ pub enum AutoresetMode {
     /// No automatic reset: stepping a finished environment is
     /// `episode_over` until the batch is reset.
     Disabled,
+    /// SB3's and EnvPool's convention (Gymnasium's `SAME_STEP`): the step
+    /// that ends an environment's episode also resets it; its reply carries
+    /// the new episode's first observation, and the ending step's
+    /// observation in the info's `final_observation`.
+    SameStep,
 }
 
 /// A reset seed: any integer in 0 ..= 2^64 - 1.
@@ -328,6 +341,10 @@ pub struct ResetRequest {
     /// Reset options of the simulation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub options: Option<ResetOptions>,
+    /// A batch only: reset just the environments whose entry is `true`
+    /// (PROTOCOL.md 4.10); `None` = all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mask: Option<Vec<bool>>,
 }
 
 /// `reset` request data of a batch that gives one seed per environment
@@ -341,17 +358,73 @@ pub struct BatchResetRequest {
     /// Reset options, the same for every environment.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub options: Option<ResetOptions>,
+    /// Reset just the environments whose entry is `true`; `None` = all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mask: Option<Vec<bool>>,
 }
 
 /// `step` request data of a batch (a request with `actions`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BatchStepRequest {
-    /// One action per environment, each an array of numbers.
+    /// One action per environment (arrays of numbers), or one base64
+    /// string of N×A packed values.
     ///
     /// Raw JSON, as in [`StepRequest`], so that every defect is a
     /// `bad_action` naming the environment and the element.
-    pub actions: Vec<Value>,
+    pub actions: BatchActions,
+}
+
+/// The `actions` of a batch `step` as sent.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum BatchActions {
+    /// One JSON value per environment, each to be an array of numbers.
+    Arrays(Vec<Value>),
+    /// Base64 of N×A packed floats (PROTOCOL.md 4.12), row-major.
+    Base64(String),
+}
+
+impl<'de> Deserialize<'de> for BatchActions {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        match Value::deserialize(d)? {
+            Value::Array(values) => Ok(BatchActions::Arrays(values)),
+            Value::String(text) => Ok(BatchActions::Base64(text)),
+            other => Err(serde::de::Error::custom(format!(
+                "`actions` must be an array of actions or a base64 string, got {}",
+                json_kind(&other)
+            ))),
+        }
+    }
+}
+
+/// The `action` of a `step` as sent.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum ActionData {
+    /// JSON values, each to be a number.
+    Array(Vec<Value>),
+    /// Base64 of A packed floats (PROTOCOL.md 4.12).
+    Base64(String),
+}
+
+impl From<Vec<Value>> for ActionData {
+    fn from(values: Vec<Value>) -> ActionData {
+        ActionData::Array(values)
+    }
+}
+
+impl<'de> Deserialize<'de> for ActionData {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        match Value::deserialize(d)? {
+            Value::Array(values) => Ok(ActionData::Array(values)),
+            Value::String(text) => Ok(ActionData::Base64(text)),
+            other => Err(serde::de::Error::custom(format!(
+                "`action` must be an array of numbers or a base64 string, got {}",
+                json_kind(&other)
+            ))),
+        }
+    }
 }
 
 /// `step` request data.
@@ -362,8 +435,8 @@ pub struct StepRequest {
     ///
     /// Kept as raw JSON values so that a `null` or a string element is a
     /// `bad_action` naming its index (checked in `command::step`) rather than
-    /// a generic deserialization error.
-    pub action: Vec<Value>,
+    /// a generic deserialization error; or a base64 string (PROTOCOL.md 4.12).
+    pub action: ActionData,
 }
 
 /// `set_state` request data.
@@ -419,13 +492,16 @@ pub struct HelloReply {
 pub struct SpecReply {
     /// The environment's spec; unbounded limits serialize as `null`.
     pub spec: EnvSpec,
+    /// The session's encoding, echoed by a `make` that named one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<Encoding>,
 }
 
 /// `reset` reply data.
 #[derive(Debug, Clone, Serialize)]
 pub struct ResetReply {
     /// The first observation.
-    pub observation: Vec<f64>,
+    pub observation: Observation,
     /// Seed and episode number.
     pub info: ResetInfo,
     /// Name of the file this episode is recorded to (in the server's record
@@ -441,7 +517,7 @@ pub struct ResetReply {
 #[derive(Debug, Clone, Serialize)]
 pub struct StepReply {
     /// The observation after the action.
-    pub observation: Vec<f64>,
+    pub observation: Observation,
     /// The reward; a non-finite reward is written as `null`.
     #[serde(serialize_with = "finite_or_null")]
     pub reward: f64,
@@ -460,7 +536,7 @@ pub struct StepReply {
 #[derive(Debug, Clone, Serialize)]
 pub struct ObserveReply {
     /// The current observation.
-    pub observation: Vec<f64>,
+    pub observation: Observation,
 }
 
 /// `make` and `spec` reply data of a batch.
@@ -472,15 +548,20 @@ pub struct BatchSpecReply {
     pub count: usize,
     /// The batch's autoreset mode.
     pub autoreset: AutoresetMode,
+    /// The session's encoding, echoed by a `make` that named one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<Encoding>,
 }
 
 /// `reset` reply data of a batch: element `i` belongs to environment `i`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchResetReply {
-    /// The first observation of each environment.
-    pub observations: Vec<Vec<f64>>,
-    /// Seed and episode number of each environment.
-    pub infos: Vec<ResetInfo>,
+    /// The observation of each environment: the first of its new episode,
+    /// or its current one when a `mask` left it alone.
+    pub observations: Observations,
+    /// Seed and episode number of each environment; `None` (`null`) for an
+    /// environment a `mask` did not reset.
+    pub infos: Vec<Option<ResetInfo>>,
 }
 
 /// Per-environment `info` of a batched `step`.
@@ -491,21 +572,28 @@ pub struct BatchStepInfo {
     #[serde(flatten)]
     pub step: StepInfo,
     /// `null` when the environment stepped; the seed and episode of the new
-    /// episode when this step reset it (`next_step` autoreset).
+    /// episode when this step reset it (`next_step` autoreset) or reset it
+    /// after its episode ended (`same_step`).
     pub autoreset: Option<ResetInfo>,
+    /// `same_step` only, when this step ended the episode: the observation
+    /// the ending step produced (the reply's observation is the new
+    /// episode's first).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_observation: Option<Observation>,
 }
 
 /// `step` reply data of a batch: element `i` belongs to environment `i`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchStepReply {
-    /// Observations after the step (or the reset), each already written as
-    /// a JSON array of numbers (see [`encode_observation`]).
+    /// Observations after the step (or the reset): each already written as
+    /// a JSON array of numbers (see [`encode_observation`]), or one base64
+    /// string of all of them in a packed encoding.
     ///
-    /// NOTE: written by each environment's worker while the batch steps in
-    /// parallel; serialising 64 observations here, on one thread after the
+    /// NOTE: JSON arrays are written by each environment's worker while the
+    /// batch steps in parallel; serialising 64 observations here, on one thread after the
     /// step, took about a tenth of a round trip and capped the speed-up of a
     /// second simulation thread (BENCHMARKS.md, "Batched stepping").
-    pub observations: Vec<Box<RawValue>>,
+    pub observations: Observations,
     /// Rewards; 0 for an environment reset by this step; non-finite as `null`.
     #[serde(serialize_with = "all_finite_or_null")]
     pub rewards: Vec<f64>,
@@ -521,7 +609,7 @@ pub struct BatchStepReply {
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchObserveReply {
     /// The current observation of each environment.
-    pub observations: Vec<Vec<f64>>,
+    pub observations: Observations,
 }
 
 /// `get_state` reply data.
@@ -835,8 +923,7 @@ fn finite_or_null<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
 /// writes a `Vec<f64>` (a non-finite value, which the simulation never
 /// produces, as `null`).
 pub fn encode_observation(observation: &[f64]) -> Result<Box<RawValue>, ProtoError> {
-    serde_json::value::to_raw_value(observation)
-        .map_err(|e| ProtoError::internal(format!("cannot serialize an observation: {e}")))
+    crate::encoding::json_array(observation)
 }
 
 /// [`finite_or_null`] for every element.
@@ -929,7 +1016,7 @@ mod tests {
         let line = Reply::ok(
             None,
             ReplyBody::Observe(ObserveReply {
-                observation: vec![1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY],
+                observation: vec![1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY].into(),
             }),
         )
         .to_line();

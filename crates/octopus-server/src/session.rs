@@ -28,6 +28,8 @@ pub struct Session {
     pub env: Option<Env>,
     /// The `clamp_actions` setting of that `make`.
     pub clamp_actions: bool,
+    /// The `encoding` of that `make` (JSON arrays when it named none).
+    pub encoding: crate::encoding::Encoding,
     /// The environments made by the last successful `make` with a `count`;
     /// while there is a batch, `env` is `None`.
     pub batch: Option<Batch>,
@@ -80,6 +82,7 @@ impl SimHandle {
                     config,
                     env: None,
                     clamp_actions: false,
+                    encoding: Default::default(),
                     batch: None,
                     recorder: None,
                 };

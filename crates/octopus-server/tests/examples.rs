@@ -131,6 +131,8 @@ const KEY_ORDER: &[&str] = &[
     "action_duration",
     "count",
     "autoreset",
+    "encoding",
+    "final_observation",
     "observation",
     "observations",
     "reward",

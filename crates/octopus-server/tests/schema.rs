@@ -6,11 +6,13 @@ mod common;
 
 use common::{assert_valid, half_action, load_schema, ok_data, TestServer};
 use octopus_server::command::Command;
+use octopus_server::encoding::{Encoding, Observation, Observations};
 use octopus_server::protocol::{
-    encode_observation, AutoresetMode, BatchObserveReply, BatchResetReply, BatchResetRequest,
-    BatchSpecReply, BatchStepInfo, BatchStepReply, BatchStepRequest, Empty, HelloRequest, Id,
-    MakeRequest, ObserveReply, Reply, ReplyBody, Request, ResetReply, ResetRequest, SceneRef, Seed,
-    SetStateRequest, SpecReply, StateReply, StepReply, StepRequest,
+    encode_observation, ActionData, AutoresetMode, BatchActions, BatchObserveReply,
+    BatchResetReply, BatchResetRequest, BatchSpecReply, BatchStepInfo, BatchStepReply,
+    BatchStepRequest, Empty, HelloRequest, Id, MakeRequest, ObserveReply, Reply, ReplyBody,
+    Request, ResetReply, ResetRequest, SceneRef, Seed, SetStateRequest, SpecReply, StateReply,
+    StepReply, StepRequest,
 };
 use octopus_server::{ErrorCode, ProtoError};
 use octopus_sim::{Env, ResetOptions, Scene};
@@ -74,9 +76,13 @@ fn every_request_type_matches_the_schema() {
                 base_angle: Some(0.1),
                 ..Default::default()
             }),
+            mask: None,
         }),
         Command::Step(StepRequest {
-            action: vec![json!(0.5); n],
+            action: vec![json!(0.5); n].into(),
+        }),
+        Command::Step(StepRequest {
+            action: ActionData::Base64(Encoding::F64.pack(std::iter::once(&[0.5; 3][..]))),
         }),
         Command::Observe(Empty {}),
         Command::GetState(Empty {}),
@@ -88,12 +94,36 @@ fn every_request_type_matches_the_schema() {
             autoreset: Some(AutoresetMode::Disabled),
             ..Default::default()
         }),
+        Command::Make(MakeRequest {
+            count: Some(8),
+            autoreset: Some(AutoresetMode::SameStep),
+            encoding: Some(Encoding::F32),
+            ..Default::default()
+        }),
+        Command::Make(MakeRequest {
+            encoding: Some(Encoding::F64),
+            ..Default::default()
+        }),
         Command::BatchReset(BatchResetRequest {
             seeds: vec![Some(Seed(1)), None],
             options: None,
+            mask: None,
+        }),
+        Command::BatchReset(BatchResetRequest {
+            seeds: vec![Some(Seed(1)), None],
+            options: None,
+            mask: Some(vec![true, false]),
+        }),
+        Command::Reset(ResetRequest {
+            seed: Some(Seed(4)),
+            options: None,
+            mask: Some(vec![false, true]),
         }),
         Command::BatchStep(BatchStepRequest {
-            actions: vec![json!(vec![0.5; n]), json!(vec![0.0; n])],
+            actions: BatchActions::Arrays(vec![json!(vec![0.5; n]), json!(vec![0.0; n])]),
+        }),
+        Command::BatchStep(BatchStepRequest {
+            actions: BatchActions::Base64(Encoding::F64.pack(std::iter::once(&[0.5; 4][..]))),
         }),
     ];
     for (i, command) in commands.into_iter().enumerate() {
@@ -124,6 +154,9 @@ fn every_request_type_matches_the_schema() {
         json!({"type": "reset", "data": {"seed": 1, "seeds": [1]}}),
         json!({"type": "step", "data": {"action": [0.5], "actions": [[0.5]]}}),
         json!({"type": "step", "data": {}}),
+        json!({"type": "step", "data": {"action": "not base64!"}}),
+        json!({"type": "make", "data": {"encoding": "f16"}}),
+        json!({"type": "reset", "data": {"mask": [1, 0]}}),
     ] {
         assert!(!schema.is_valid(&bad), "schema accepted {bad}");
     }
@@ -159,18 +192,24 @@ fn every_reply_type_matches_the_schema() {
         }),
         ReplyBody::Make(SpecReply {
             spec: e.spec().clone(),
+            encoding: None,
+        }),
+        ReplyBody::Make(SpecReply {
+            spec: e.spec().clone(),
+            encoding: Some(Encoding::F64),
         }),
         ReplyBody::Spec(SpecReply {
             spec: e.spec().clone(),
+            encoding: None,
         }),
         ReplyBody::Reset(ResetReply {
-            observation: e.observation().to_vec(),
+            observation: e.observation().to_vec().into(),
             info,
             recording: Some("session-000001-1-episode-0001.jsonl".into()),
             recording_error: None,
         }),
         ReplyBody::Step(StepReply {
-            observation: e.observation().to_vec(),
+            observation: e.observation().to_vec().into(),
             reward: out.reward,
             terminated: out.terminated,
             truncated: out.truncated,
@@ -179,7 +218,7 @@ fn every_reply_type_matches_the_schema() {
         }),
         // A non-finite reward is written as null and still valid.
         ReplyBody::Step(StepReply {
-            observation: vec![0.0],
+            observation: vec![0.0].into(),
             reward: f64::NAN,
             terminated: true,
             truncated: false,
@@ -187,7 +226,10 @@ fn every_reply_type_matches_the_schema() {
             recording_error: None,
         }),
         ReplyBody::Observe(ObserveReply {
-            observation: e.observation().to_vec(),
+            observation: e.observation().to_vec().into(),
+        }),
+        ReplyBody::Observe(ObserveReply {
+            observation: Encoding::F32.observation_of(e.observation()),
         }),
         ReplyBody::GetState(StateReply { state: e.state() }),
         ReplyBody::SetState(Empty {}),
@@ -196,18 +238,40 @@ fn every_reply_type_matches_the_schema() {
             spec: e.spec().clone(),
             count: 2,
             autoreset: AutoresetMode::NextStep,
+            encoding: None,
+        }),
+        ReplyBody::BatchMake(BatchSpecReply {
+            spec: e.spec().clone(),
+            count: 2,
+            autoreset: AutoresetMode::SameStep,
+            encoding: Some(Encoding::F64),
         }),
         ReplyBody::BatchSpec(BatchSpecReply {
             spec: e.spec().clone(),
             count: 2,
             autoreset: AutoresetMode::Disabled,
+            encoding: None,
         }),
         ReplyBody::BatchReset(BatchResetReply {
-            observations: vec![e.observation().to_vec(); 2],
-            infos: vec![info; 2],
+            observations: Observations::Rows(vec![
+                encode_observation(e.observation())
+                    .expect("encode");
+                2
+            ]),
+            infos: vec![Some(info); 2],
+        }),
+        ReplyBody::BatchReset(BatchResetReply {
+            observations: Encoding::F64
+                .observations([e.observation(), e.observation()].into_iter())
+                .expect("encode"),
+            infos: vec![Some(info), None],
         }),
         ReplyBody::BatchStep(BatchStepReply {
-            observations: vec![encode_observation(e.observation()).expect("encode"); 2],
+            observations: Observations::Rows(vec![
+                encode_observation(e.observation())
+                    .expect("encode");
+                2
+            ]),
             rewards: vec![out.reward, f64::NAN],
             terminated: vec![false, true],
             truncated: vec![false, false],
@@ -215,15 +279,45 @@ fn every_reply_type_matches_the_schema() {
                 BatchStepInfo {
                     step: out.info.clone(),
                     autoreset: None,
+                    final_observation: None,
                 },
                 BatchStepInfo {
                     step: out.info.clone(),
                     autoreset: Some(info),
+                    final_observation: None,
+                },
+            ],
+        }),
+        // same_step with the compact encoding.
+        ReplyBody::BatchStep(BatchStepReply {
+            observations: Encoding::F64
+                .observations([e.observation(), e.observation()].into_iter())
+                .expect("encode"),
+            rewards: vec![out.reward, out.reward],
+            terminated: vec![false, true],
+            truncated: vec![false, false],
+            infos: vec![
+                BatchStepInfo {
+                    step: out.info.clone(),
+                    autoreset: None,
+                    final_observation: None,
+                },
+                BatchStepInfo {
+                    step: out.info.clone(),
+                    autoreset: Some(info),
+                    final_observation: Some(Observation::Array(e.observation().to_vec())),
                 },
             ],
         }),
         ReplyBody::BatchObserve(BatchObserveReply {
-            observations: vec![e.observation().to_vec(); 2],
+            observations: Encoding::Json
+                .observations([e.observation(), e.observation()].into_iter())
+                .expect("encode"),
+        }),
+        ReplyBody::BatchObserve(BatchObserveReply {
+            observations: Encoding::F32
+                .observations([e.observation(), e.observation()].into_iter())
+                .expect("encode"),
         }),
     ];
     for body in bodies {
@@ -254,6 +348,8 @@ fn every_reply_type_matches_the_schema() {
         json!({"type": "observe", "data": {"observation": [null]}}),
         json!({"type": "close"}),
         json!({"type": "make", "data": {"spec": {}, "count": 2}}),
+        json!({"type": "observe", "data": {"observation": "AAA"}}),
+        json!({"type": "observe", "data": {"observations": ["AAAAAAAA8D8="]}}),
         json!({"type": "step", "data": {"observations": [], "rewards": [], "terminated": [],
             "truncated": [], "infos": [{"elapsed_steps": 1, "eaten": [], "targets_hit": [], "reason": null}]}}),
     ] {

@@ -7,6 +7,8 @@
 //! {"id":2,"type":"make","data":{"spec":{"scene":"food","variant":"described",..}}}
 //! {"id":3,"type":"make","data":{"scene":"food","count":8,"autoreset":"next_step"}}
 //! {"id":3,"type":"make","data":{"spec":{..},"count":8,"autoreset":"next_step"}}
+//! {"id":4,"type":"make","data":{"scene":"food","count":8,"autoreset":"same_step","encoding":"f64"}}
+//! {"id":4,"type":"make","data":{"spec":{..},"count":8,"autoreset":"same_step","encoding":"f64"}}
 //! ```
 
 use super::Context;
@@ -34,6 +36,7 @@ impl MakeRequest {
                     "make"
                 );
                 let clamp = self.clamp_actions.unwrap_or(false);
+                let encoding = self.encoding.unwrap_or_default();
                 if let Some(count) = count {
                     if self.record == Some(true) {
                         return Err(ProtoError::bad_request(
@@ -48,18 +51,21 @@ impl MakeRequest {
                                 "cannot start the simulation threads: {e}"
                             ))
                         })?;
-                    let batch = Batch::new(scene, count, autoreset, pool).map_err(|e| {
-                        ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
-                    })?;
+                    let batch =
+                        Batch::new(scene, count, autoreset, encoding, pool).map_err(|e| {
+                            ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"))
+                        })?;
                     let spec = batch.spec().clone();
                     session.env = None;
                     session.recorder = None;
                     session.batch = Some(batch);
                     session.clamp_actions = clamp;
+                    session.encoding = encoding;
                     return Ok(ReplyBody::BatchMake(BatchSpecReply {
                         spec,
                         count,
                         autoreset,
+                        encoding: self.encoding,
                     }));
                 }
                 let env = Env::new(scene).map_err(|e| {
@@ -71,7 +77,11 @@ impl MakeRequest {
                 session.env = Some(env);
                 session.batch = None;
                 session.clamp_actions = clamp;
-                Ok(ReplyBody::Make(SpecReply { spec }))
+                session.encoding = encoding;
+                Ok(ReplyBody::Make(SpecReply {
+                    spec,
+                    encoding: self.encoding,
+                }))
             })
             .await
     }

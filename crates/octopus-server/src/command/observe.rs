@@ -6,6 +6,7 @@
 //! {"id":5,"type":"observe"}
 //! {"id":5,"type":"observe","data":{"observation":[..]}}
 //! {"id":6,"type":"observe","data":{"observations":[[..],[..]]}}   (a batch)
+//! {"id":7,"type":"observe","data":{"observations":"AAAAAAAA8D8.."}}   (a batch, encoding f64)
 //! ```
 
 use super::Context;
@@ -18,12 +19,13 @@ pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         .call(|session| {
             if let Some(batch) = &session.batch {
                 return Ok(ReplyBody::BatchObserve(BatchObserveReply {
-                    observations: batch.observations(),
+                    observations: batch.observations()?,
                 }));
             }
+            let encoding = session.encoding;
             let env = session.env()?;
             Ok(ReplyBody::Observe(ObserveReply {
-                observation: env.observation().to_vec(),
+                observation: encoding.observation_of(env.observation()),
             }))
         })
         .await

@@ -7,6 +7,8 @@
 //! {"id":3,"type":"reset","data":{"observation":[..],"info":{"seed":42,"episode":0}}}
 //! {"id":4,"type":"reset","data":{"seeds":[7,null,9]}}
 //! {"id":4,"type":"reset","data":{"observations":[[..],[..],[..]],"infos":[{"seed":7,"episode":0},..]}}
+//! {"id":5,"type":"reset","data":{"seeds":[null,11,null],"mask":[false,true,false]}}
+//! {"id":5,"type":"reset","data":{"observations":[[..],[..],[..]],"infos":[null,{"seed":11,"episode":0},null]}}
 //! ```
 
 use super::Context;
@@ -19,15 +21,31 @@ use octopus_sim::ResetOptions;
 impl ResetRequest {
     /// Resets the environment on the simulation thread. In a batch, `seed`
     /// is the base seed: environment `i` gets `seed + i` (Gymnasium's
-    /// vector envs do the same).
+    /// vector envs do the same); with a `mask`, only the chosen
+    /// environments are reset (each still with `seed + i`).
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
                 let options = self.options.unwrap_or_default();
                 if let Some(batch) = session.batch.as_mut() {
-                    let seeds = derive_seeds(self.seed.map(|s| s.0), batch.len())?;
-                    return reset_batch(batch, &seeds, &options);
+                    let mut seeds = derive_seeds(self.seed.map(|s| s.0), batch.len())?;
+                    if let Some(mask) = &self.mask {
+                        // The base seed reaches only the environments reset.
+                        for (seed, reset) in seeds.iter_mut().zip(mask) {
+                            if !reset {
+                                *seed = None;
+                            }
+                        }
+                    }
+                    return reset_batch(batch, &seeds, self.mask.as_deref(), &options);
                 }
+                if self.mask.is_some() {
+                    return Err(ProtoError::bad_request(
+                        "`mask` is for batches and this session has a single environment: \
+                         drop it, or make with `count`",
+                    ));
+                }
+                let encoding = session.encoding;
                 let env = session.env()?;
                 let seed = self.seed.map(|s| s.0);
                 let info = env.reset(seed, &options)?;
@@ -35,7 +53,7 @@ impl ResetRequest {
                 let (recording, recording_error) =
                     session.record_reset(seed, &options, info, &observation);
                 Ok(ReplyBody::Reset(ResetReply {
-                    observation,
+                    observation: encoding.observation(observation),
                     info,
                     recording,
                     recording_error,
@@ -52,7 +70,12 @@ impl BatchResetRequest {
             .call(move |session: &mut Session| {
                 let batch = batch_of(session)?;
                 let seeds: Vec<Option<u64>> = self.seeds.iter().map(|s| s.map(|s| s.0)).collect();
-                reset_batch(batch, &seeds, &self.options.unwrap_or_default())
+                reset_batch(
+                    batch,
+                    &seeds,
+                    self.mask.as_deref(),
+                    &self.options.unwrap_or_default(),
+                )
             })
             .await
     }
@@ -91,11 +114,12 @@ fn derive_seeds(base: Option<u64>, count: usize) -> Result<Vec<Option<u64>>, Pro
 fn reset_batch(
     batch: &mut Batch,
     seeds: &[Option<u64>],
+    mask: Option<&[bool]>,
     options: &ResetOptions,
 ) -> Result<ReplyBody, ProtoError> {
-    let infos = batch.reset(seeds, options)?;
+    let infos = batch.reset(seeds, mask, options)?;
     Ok(ReplyBody::BatchReset(BatchResetReply {
-        observations: batch.observations(),
+        observations: batch.observations()?,
         infos,
     }))
 }

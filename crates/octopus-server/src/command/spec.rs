@@ -21,11 +21,13 @@ pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
                     spec: batch.spec().clone(),
                     count: batch.len(),
                     autoreset: batch.autoreset(),
+                    encoding: None,
                 }));
             }
             let env = session.env()?;
             Ok(ReplyBody::Spec(SpecReply {
                 spec: env.spec().clone(),
+                encoding: None,
             }))
         })
         .await

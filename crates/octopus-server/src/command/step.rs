@@ -7,11 +7,15 @@
 //! {"id":4,"type":"step","data":{"observation":[..],"reward":-0.01,"terminated":false,"truncated":false,"info":{"elapsed_steps":1,"eaten":[],"targets_hit":[],"reason":null}}}
 //! {"id":5,"type":"step","data":{"actions":[[0.0,..],[1.0,..]]}}
 //! {"id":5,"type":"step","data":{"observations":[[..],[..]],"rewards":[-0.01,-0.01],"terminated":[false,false],"truncated":[false,false],"infos":[{..,"autoreset":null},..]}}
+//! {"id":6,"type":"step","data":{"actions":"AAAAAAAA4D8AAAAAAADgPw=="}}   (base64, PROTOCOL.md 4.12)
 //! ```
 
 use super::Context;
+use crate::encoding::{Encoding, UnpackError};
 use crate::error::ProtoError;
-use crate::protocol::{json_kind, BatchStepRequest, ReplyBody, StepReply, StepRequest};
+use crate::protocol::{
+    json_kind, ActionData, BatchActions, BatchStepRequest, ReplyBody, StepReply, StepRequest,
+};
 use serde_json::Value;
 
 impl StepRequest {
@@ -20,7 +24,7 @@ impl StepRequest {
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
-                let clamp = session.clamp_actions;
+                let (clamp, encoding) = (session.clamp_actions, session.encoding);
                 if let Some(batch) = &session.batch {
                     return Err(ProtoError::bad_request(format!(
                         "this session holds a batch of {} environments: send `actions`, \
@@ -33,12 +37,20 @@ impl StepRequest {
                 // Validated here, before the env sees it, so that bad_action
                 // is reported before no_episode/episode_over whatever order
                 // the simulation checks in (PROTOCOL.md section 4).
-                let action = to_action(&self.action, expected, clamp)?;
+                let action = match &self.action {
+                    ActionData::Array(values) => to_action(values, expected, clamp)?,
+                    ActionData::Base64(text) => {
+                        let values = unpack(encoding, text, None, expected)?;
+                        let mut action = Vec::with_capacity(expected);
+                        check_numbers(&values, clamp, "action", &mut action)?;
+                        action
+                    }
+                };
                 let outcome = env.step(&action)?;
                 let observation = env.observation().to_vec();
                 let recording_error = session.record_step(&action, &outcome, &observation);
                 Ok(ReplyBody::Step(StepReply {
-                    observation,
+                    observation: encoding.observation(observation),
                     reward: outcome.reward,
                     terminated: outcome.terminated,
                     truncated: outcome.truncated,
@@ -56,7 +68,7 @@ impl BatchStepRequest {
     pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
-                let clamp = session.clamp_actions;
+                let (clamp, encoding) = (session.clamp_actions, session.encoding);
                 if session.env.is_some() {
                     return Err(ProtoError::bad_request(
                         "`actions` is for batches and this session has a single environment: \
@@ -65,15 +77,25 @@ impl BatchStepRequest {
                 }
                 let batch = session.batch.as_mut().ok_or_else(ProtoError::no_env)?;
                 let expected: usize = batch.spec().action_space.shape.iter().product();
-                if self.actions.len() != batch.len() {
+                let mut flat = Vec::with_capacity(expected * batch.len());
+                let actions = match &self.actions {
+                    BatchActions::Arrays(actions) => actions,
+                    BatchActions::Base64(text) => {
+                        let values = unpack(encoding, text, Some(batch.len()), expected)?;
+                        for (i, action) in values.chunks(expected.max(1)).enumerate() {
+                            check_numbers(action, clamp, &format!("actions[{i}]"), &mut flat)?;
+                        }
+                        return Ok(ReplyBody::BatchStep(batch.step(&flat)?));
+                    }
+                };
+                if actions.len() != batch.len() {
                     return Err(ProtoError::bad_action(format!(
                         "actions has {} entries, expected {} (one action per environment)",
-                        self.actions.len(),
+                        actions.len(),
                         batch.len()
                     )));
                 }
-                let mut flat = Vec::with_capacity(expected * batch.len());
-                for (i, action) in self.actions.iter().enumerate() {
+                for (i, action) in actions.iter().enumerate() {
                     let label = format!("actions[{i}]");
                     let Value::Array(values) = action else {
                         return Err(ProtoError::bad_action(format!(
@@ -117,20 +139,75 @@ fn check_action(
     Ok(())
 }
 
+/// Decodes a base64 `action` (`envs` = `None`) or a batch's `actions`
+/// (`Some(N)`) of `per_env` values each, in the session's encoding.
+fn unpack(
+    encoding: Encoding,
+    text: &str,
+    envs: Option<usize>,
+    per_env: usize,
+) -> Result<Vec<f64>, ProtoError> {
+    let count = per_env * envs.unwrap_or(1);
+    encoding.unpack(text, count).map_err(|e| {
+        let (label, values) = match envs {
+            None => ("action", format!("{per_env}")),
+            Some(n) => ("actions", format!("{n} environments × {per_env}")),
+        };
+        let why = match e {
+            UnpackError::Length { got, expected } => format!(
+                "decodes to {got} bytes, expected {expected} ({values} {} values of {} bytes)",
+                encoding.value_name(),
+                encoding.value_bytes(),
+            ),
+            other => other.to_string(),
+        };
+        ProtoError::bad_action(format!("{label} (base64) {why}"))
+    })
+}
+
+/// Checks unpacked values (and clamps them) into `out`; `label` names the
+/// action in messages, as for arrays.
+fn check_numbers(
+    values: &[f64],
+    clamp: bool,
+    label: &str,
+    out: &mut Vec<f64>,
+) -> Result<(), ProtoError> {
+    for (i, &x) in values.iter().enumerate() {
+        // Rust prints NaN and the infinities as "NaN", "inf" and "-inf".
+        out.push(check_number(x, i, clamp, label, &x.to_string())?);
+    }
+    Ok(())
+}
+
 /// One action value, checked (and clamped).
 fn check_value(v: &Value, i: usize, clamp: bool, label: &str) -> Result<f64, ProtoError> {
     // serde_json only produces finite numbers, so `as_f64` on a
     // number is always finite; null is how a non-finite value
     // would arrive.
-    let x = match v.as_f64() {
-        Some(x) if x.is_finite() => x,
-        _ => {
-            return Err(ProtoError::bad_action(format!(
-                "{label}[{i}] is {}, expected a finite number in [0, 1]",
-                if v.is_null() { "null" } else { json_kind(v) }
-            )))
-        }
-    };
+    match v.as_f64() {
+        Some(x) => check_number(x, i, clamp, label, "null"),
+        None => Err(ProtoError::bad_action(format!(
+            "{label}[{i}] is {}, expected a finite number in [0, 1]",
+            if v.is_null() { "null" } else { json_kind(v) }
+        ))),
+    }
+}
+
+/// One number, checked (and clamped); `shown` names it when it is not
+/// finite ("null" in JSON; "NaN", "inf", "-inf" when unpacked).
+fn check_number(
+    x: f64,
+    i: usize,
+    clamp: bool,
+    label: &str,
+    shown: &str,
+) -> Result<f64, ProtoError> {
+    if !x.is_finite() {
+        return Err(ProtoError::bad_action(format!(
+            "{label}[{i}] is {shown}, expected a finite number in [0, 1]"
+        )));
+    }
     if (0.0..=1.0).contains(&x) {
         Ok(x)
     } else if clamp {
@@ -176,6 +253,59 @@ mod tests {
         assert_eq!(
             to_action(&vals(json!([1, 0.25])), 2, false).unwrap(),
             vec![1.0, 0.25]
+        );
+    }
+
+    /// Base64 actions get the array form's checks and messages.
+    #[test]
+    fn base64_actions_are_checked_like_arrays() {
+        let pack = |e: Encoding, v: &[f64]| e.pack(std::iter::once(v));
+        let check = |e: Encoding, v: &[f64], envs: Option<usize>, per: usize| {
+            let values = unpack(e, &pack(e, v), envs, per)?;
+            let mut out = Vec::new();
+            for (i, a) in values.chunks(per).enumerate() {
+                let label = envs.map_or("action".to_string(), |_| format!("actions[{i}]"));
+                check_numbers(a, false, &label, &mut out)?;
+            }
+            Ok::<_, ProtoError>(out)
+        };
+        assert_eq!(
+            check(Encoding::F64, &[0.25, 1.0], None, 2).unwrap(),
+            vec![0.25, 1.0]
+        );
+        let e = check(Encoding::F64, &[0.25], None, 2).unwrap_err();
+        assert_eq!(e.code, ErrorCode::BadAction);
+        assert_eq!(
+            e.message,
+            "action (base64) decodes to 8 bytes, expected 16 (2 float64 values of 8 bytes)"
+        );
+        let e = check(Encoding::F32, &[0.5; 5], Some(2), 3).unwrap_err();
+        assert_eq!(
+            e.message,
+            "actions (base64) decodes to 20 bytes, expected 24 \
+             (2 environments × 3 float32 values of 4 bytes)"
+        );
+        let e = check(Encoding::F64, &[0.5, 0.5, 0.5, f64::NAN], Some(2), 2).unwrap_err();
+        assert!(
+            e.message
+                .starts_with("actions[1][1] is NaN, expected a finite number"),
+            "{}",
+            e.message
+        );
+        let e = check(Encoding::F64, &[f64::NEG_INFINITY], None, 1).unwrap_err();
+        assert!(e.message.starts_with("action[0] is -inf"), "{}", e.message);
+        let e = check(Encoding::F64, &[0.5, 1.5], Some(1), 2).unwrap_err();
+        assert!(
+            e.message
+                .starts_with("actions[0][1] = 1.5 is outside [0, 1]"),
+            "{}",
+            e.message
+        );
+        let e = unpack(Encoding::F64, "%%%", None, 1).unwrap_err();
+        assert!(
+            e.message.starts_with("action (base64) is not valid base64"),
+            "{}",
+            e.message
         );
     }
 }

@@ -12,14 +12,14 @@ use super::log::{LogLine, SummaryRecord};
 use super::seeds::{episode_seed, seed_hash};
 use super::{sanitize_agent, score, Evaluation};
 use crate::command::{Command, Context};
+use crate::encoding::Encoding;
 use crate::error::{ErrorCode, ProtoError};
 use crate::protocol::{
-    json_kind, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply, EvalStepReply,
-    EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
+    json_kind, ActionData, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply,
+    EvalStepReply, EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
 };
 use crate::session::SimHandle;
 use octopus_sim::{Env, ResetOptions};
-use serde_json::Value;
 use std::sync::Arc;
 use std::time::Instant;
 use tracing::{error, info};
@@ -172,6 +172,7 @@ impl AgentRun {
         sim.call(|session| {
             Ok(ReplyBody::Spec(SpecReply {
                 spec: session.env()?.spec().clone(),
+                encoding: None,
             }))
         })
         .await
@@ -190,7 +191,7 @@ impl AgentRun {
 
     async fn step(
         &mut self,
-        action: Vec<Value>,
+        action: ActionData,
         arrived: Instant,
         sim: &SimHandle,
     ) -> Result<ReplyBody, ProtoError> {
@@ -249,7 +250,7 @@ impl AgentRun {
         }
         Ok(ReplyBody::EvalStep(EvalStepReply {
             step: StepReply {
-                observation,
+                observation: observation.into(),
                 reward: outcome.reward,
                 terminated: outcome.terminated,
                 truncated: outcome.truncated,
@@ -471,7 +472,23 @@ impl Drop for AgentRun {
 }
 
 /// The action as numbers; length and range are the environment's checks.
-fn to_action(values: &[Value]) -> Result<Vec<f64>, ProtoError> {
+/// A base64 action is binary64 (an evaluation session has no `make`).
+fn to_action(action: &ActionData) -> Result<Vec<f64>, ProtoError> {
+    let values = match action {
+        ActionData::Array(values) => values,
+        ActionData::Base64(text) => {
+            let values = Encoding::F64
+                .unpack_any(text)
+                .map_err(|e| ProtoError::bad_action(format!("action {e}")))?;
+            return match values.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(ProtoError::bad_action(format!(
+                    "action[{i}] is {}, expected a finite number in [0, 1]",
+                    values[i]
+                ))),
+                None => Ok(values),
+            };
+        }
+    };
     values
         .iter()
         .enumerate()
