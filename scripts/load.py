@@ -4,7 +4,7 @@
 Starts the server itself (``--bin``, default ``target/release/octopus``) on a free loopback
 port, runs the chosen mode, stops the server and exits non-zero if anything failed. Every mode
 is bounded in time and stops by itself. Standard library only (asyncio), so hundreds of
-sockets cost little.
+sockets cost little, plus the ``octopus_arm`` client's ``spawn_server`` to start the server.
 
 Modes:
 
@@ -37,36 +37,31 @@ import argparse
 import asyncio
 import json
 import os
-import re
-import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Tuple
 
+from octopus_arm import LocalServer, ServerStartError
+
 REPO = Path(__file__).resolve().parent.parent
-LISTEN_RE = re.compile(r"listening on (\S+):(\d+)\s*$")
 MIB = 1024 * 1024
 
 
 # --------------------------------------------------------------------------- the server
 
 
-class Server:
-    """``octopus serve --port 0`` as a subprocess, with its /proc figures."""
+class Server(LocalServer):
+    """``octopus serve --port 0`` as a subprocess (:func:`octopus_arm.spawn_server`), with its
+    /proc figures."""
 
     def __init__(self, binary: str, *flags: str) -> None:
-        self.args = [binary, "serve", "--port", "0", "--log-level", "error", *flags]
-        self.log = open(os.devnull, "wb") if os.environ.get("LOAD_QUIET_SERVER") else None
-        self.proc = subprocess.Popen(self.args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self.log)
-        assert self.proc.stdout is not None
-        first = self.proc.stdout.readline().decode()
-        m = LISTEN_RE.search(first)
-        if not m:
-            self.stop()
-            raise SystemExit(f"server did not start: {self.args}: {first!r}")
-        self.host, self.port = m.group(1).strip("[]"), int(m.group(2))
+        self.log_file = open(os.devnull, "wb") if os.environ.get("LOAD_QUIET_SERVER") else sys.stderr.buffer
+        try:
+            super().__init__("--log-level", "error", *flags, binary=binary, stderr=self.log_file)
+        except ServerStartError as exc:
+            raise SystemExit(f"server did not start: {exc}") from exc
 
     def status(self) -> Tuple[float, int]:
         """(VmRSS in MiB, thread count) of the server process."""
@@ -79,17 +74,11 @@ class Server:
                     threads = int(row.split()[1])
         return rss, threads
 
-    def stop(self) -> int:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(20)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
-        if self.log:
-            self.log.close()
-        return self.proc.returncode
+    def stop(self) -> int:  # type: ignore[override]
+        code = super().stop(timeout=20)
+        if self.log_file is not sys.stderr.buffer:
+            self.log_file.close()
+        return code  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------- one client

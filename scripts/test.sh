@@ -33,7 +33,15 @@ if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e 'clients/python[gym,test]'
+# The client's install is pure Python (hatchling; no Rust build: the wheel with the server is
+# scripts/build_wheel.sh). `sb3` brings torch from PyPI, which on Linux means NVIDIA's CUDA
+# libraries too (about 3.5 GB to download, 5 GB installed, docs/LEARNING.md); pip's cache makes
+# later runs a copy. OCTOPUS_TEST_SB3=0 leaves it out, and the SB3 tests then skip.
+extras="gym,video,test"
+if [ "${OCTOPUS_TEST_SB3:-1}" != 0 ]; then
+  extras="gym,sb3,video,test"
+fi
+.venv/bin/python -m pip install --quiet -e "clients/python[$extras]"
 
 step "python tests (client unit tests and integration tests)"
 OCTOPUS_BIN="$PWD/target/release/octopus" .venv/bin/python -m pytest -q clients/python/tests tests

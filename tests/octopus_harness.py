@@ -1,42 +1,34 @@
 """The real `octopus` server as a subprocess, and a raw protocol connection, for the tests.
 
 The binary is ``target/release/octopus`` at the repository root, or ``$OCTOPUS_BIN``.
-It is not built here: run ``cargo build --release -p octopus-cli`` first.
+It is not built here: run ``cargo build --release -p octopus-cli`` first. Starting it is
+:func:`octopus_arm.spawn_server`'s job; this module only turns a failure into a test failure.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import re
-import signal
 import socket
-import subprocess
-import sys
-import tempfile
-import threading
-import time
 from pathlib import Path
-from typing import Any, Dict, Iterator, List, Optional, Tuple
+from typing import Any, Dict
 
 import pytest
 
+from octopus_arm import Client, LocalServer, ServerStartError
+
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "clients" / "python"))  # usable without `pip install -e`
-
-from octopus_arm import Client  # noqa: E402
-
 DEFAULT_BIN = REPO / "target" / "release" / "octopus"
 STARTUP_TIMEOUT = 30.0
-LISTEN_RE = re.compile(r"listening on (\S+):(\d+)\s*$")
 
 
 def octopus_bin() -> Path:
     return Path(os.environ.get("OCTOPUS_BIN", str(DEFAULT_BIN)))
 
 
-class Server:
-    """One running ``octopus serve --port 0`` process."""
+class Server(LocalServer):
+    """One running ``octopus serve --port 0`` process (:class:`octopus_arm.LocalServer`), failing
+    the test with the server's log when it cannot start."""
 
     def __init__(self, *args: str) -> None:
         binary = octopus_bin()
@@ -47,69 +39,16 @@ class Server:
                 "OCTOPUS_BIN at a built binary.",
                 pytrace=False,
             )
-        self.args = [str(binary), "serve", "--port", "0", *args]
-        self.stderr = tempfile.TemporaryFile()
-        self.proc = subprocess.Popen(
-            self.args,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=self.stderr,
-        )
-        self.stdout_lines: List[str] = []
-        self._first_line = threading.Event()
-        self._reader = threading.Thread(target=self._read_stdout, daemon=True)
-        self._reader.start()
-        if not self._first_line.wait(STARTUP_TIMEOUT) or not self.stdout_lines:
-            log = self.log()
-            self.close()
-            pytest.fail(f"server did not print its address: {self.args}\n{log}", pytrace=False)
-        first = self.stdout_lines[0]
-        m = LISTEN_RE.search(first)
-        if not m:
-            log = self.log()
-            self.close()
-            pytest.fail(f"unexpected first stdout line {first!r} from {self.args}\n{log}", pytrace=False)
-        self.host = m.group(1).strip("[]")
-        self.port = int(m.group(2))
+        try:
+            super().__init__(*args, binary=binary, startup_timeout=STARTUP_TIMEOUT)
+        except ServerStartError as exc:
+            pytest.fail(str(exc), pytrace=False)
 
-    def _read_stdout(self) -> None:
-        assert self.proc.stdout is not None
-        for raw in self.proc.stdout:
-            self.stdout_lines.append(raw.decode("utf-8", "replace").rstrip("\n"))
-            self._first_line.set()
-        self._first_line.set()
-
-    @property
-    def address(self) -> Tuple[str, int]:
-        return self.host, self.port
-
-    def log(self) -> str:
-        self.stderr.seek(0)
-        return self.stderr.read().decode("utf-8", "replace")
-
-    def client(self, timeout: float = 30.0) -> Client:
+    def client(self, timeout: float = 30.0) -> Client:  # type: ignore[override]
         return Client(self.host, self.port, timeout=timeout)
 
     def raw(self, timeout: float = 30.0) -> "RawConn":
         return RawConn(self.host, self.port, timeout)
-
-    def stop(self, sig: int = signal.SIGTERM, timeout: float = 10.0) -> Optional[int]:
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-            try:
-                self.proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(timeout)
-        self._reader.join(timeout=5)
-        if self.proc.stdout is not None and not self._reader.is_alive():
-            self.proc.stdout.close()
-        return self.proc.returncode
-
-    def close(self) -> None:
-        """Stop the server and release its log file."""
-        self.stop()
-        self.stderr.close()
 
 
 class RawConn:

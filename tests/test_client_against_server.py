@@ -69,6 +69,12 @@ def test_timeout_when_the_server_does_not_answer(start_server):
     c.make("food")
     srv.proc.send_signal(signal.SIGSTOP)
     try:
+        # kill() returns before the process has stopped: wait until it has (state T), or a
+        # request sent meanwhile may still be answered.
+        deadline = time.monotonic() + 30
+        while open(f"/proc/{srv.proc.pid}/stat").read().rsplit(")", 1)[1].split()[0] != "T":
+            assert time.monotonic() < deadline, "the server never stopped"
+            time.sleep(0.01)
         t0 = time.monotonic()
         with pytest.raises(ClientTimeoutError) as info:
             c.observe()

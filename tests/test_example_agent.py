@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import subprocess
 import sys
@@ -47,8 +48,9 @@ def test_agent_plays_a_whole_evaluation_suite(start_server, tmp_path: Path) -> N
     assert [s["episodes"] for s in summaries[0]["scenes"]] == [2, 1]
     # The curl policy contracts the upper side for food above the arm (action 0 of
     # compartment 0 is dorsal) and the lower side otherwise.
-    sys.path.insert(0, str(AGENT.parent))
-    import agent  # noqa: E402
+    loader = importlib.util.spec_from_file_location("example_agent", AGENT)
+    agent = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(agent)
 
     food_like = [0.0, 0.0] + [0.0, 1.0, 0.0, 0.0] * 2 + [0.0, 0.0, 0.0, 0.0] * 2 + [5.0, 3.0, 0, 0]
     spec = {"action_space": {"shape": [6]}}

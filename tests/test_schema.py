@@ -115,10 +115,13 @@ def test_unsolicited_and_framing_errors_match_the_schema(start_server, reply_sch
 
 def test_the_python_client_sends_schema_valid_requests(request_schema):
     """Every request line the client library writes (captured by a fake server) is valid."""
-    import sys
+    import importlib.util
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "clients" / "python" / "tests"))
-    from fake_server import FakeServer, fake_env_handler
+    path = Path(__file__).resolve().parent.parent / "clients" / "python" / "tests" / "fake_server.py"
+    loader = importlib.util.spec_from_file_location("fake_server", path)
+    fake = importlib.util.module_from_spec(loader)
+    loader.loader.exec_module(fake)
+    FakeServer, fake_env_handler = fake.FakeServer, fake.fake_env_handler
 
     from octopus_arm import Client
 

@@ -11,7 +11,7 @@ whole suite: the server picks the scenes and seeds, the agent only steps::
     python3 clients/python/examples/agent.py --port 7350 --evaluate --agent my-bot
 
 Needs only the standard library and the ``octopus_arm`` client (``pip install -e
-clients/python``, or run from the repository: the client is found next to this file).
+clients/python``).
 """
 
 from __future__ import annotations
@@ -19,14 +19,9 @@ from __future__ import annotations
 import argparse
 import random
 import sys
-from pathlib import Path
 from typing import Any, Dict, List, Optional, Sequence
 
-try:
-    from octopus_arm import Client, OctopusError
-except ImportError:  # run from a checkout without installing the client
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-    from octopus_arm import Client, OctopusError
+from octopus_arm import Client, OctopusError
 
 
 class RandomPolicy:

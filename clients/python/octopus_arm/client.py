@@ -13,22 +13,45 @@ Example::
 
     with Client("127.0.0.1", 7350) as c:
         c.hello()
-        spec = c.make("food")
+        spec = c.make("food", encoding="auto")
         obs, info = c.reset(seed=1)
         action = [0.5] * spec["action_space"]["shape"][0]
         obs, reward, terminated, truncated, info = c.step(action)
+
+Observations travel as JSON arrays by default.  ``make(encoding="f64")`` (or ``"auto"``,
+which picks it when the server offers it) switches the session to the compact encoding of
+protocol section 4.12: observations arrive as base64 of packed little-endian floats, which
+this client turns into numpy arrays with one ``frombuffer`` (or, without numpy, into lists
+with the standard library's :mod:`array`), and actions go out the same way.  That removes
+nearly all per-number Python work from a step.
 """
 
 from __future__ import annotations
 
+import array
+import binascii
 import json
+import math
 import operator
 import socket
 import sys
 import threading
+import time
+import weakref
 from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple, Union
 
+from ._version import __version__
 from .errors import ClientConnectionError, ClientTimeoutError, OctopusError, ProtocolError
+
+try:
+    import numpy as _np
+except ImportError:  # pragma: no cover - exercised by the stdlib fallback tests
+    _np = None  # type: ignore[assignment]
+
+try:  # optional: a faster JSON parser for the replies, used when installed
+    import orjson as _orjson
+except ImportError:  # pragma: no cover - depends on the environment
+    _orjson = None  # type: ignore[assignment]
 
 if sys.version_info >= (3, 11):  # pragma: no cover - version switch
     from typing import NotRequired, TypedDict
@@ -52,6 +75,9 @@ __all__ = [
     "ResetResult",
     "BatchResetResult",
     "BatchStepResult",
+    "ENCODINGS",
+    "decode_numbers",
+    "encode_numbers",
 ]
 
 #: Address the server binds by default.
@@ -73,7 +99,13 @@ CLOSING_CODES = frozenset({"bad_frame", "too_large", "busy", "timeout", "shuttin
 #: (PROTOCOL.md section 5): ``internal`` means a contained bug, and the session is gone.
 ALWAYS_CLOSING_CODES = frozenset({"internal"})
 
-CLIENT_NAME = "octopus_arm-python/0.1.0"
+CLIENT_NAME = f"octopus_arm-python/{__version__}"
+
+#: The values of ``make``'s ``encoding`` (protocol section 4.12).
+ENCODINGS = ("json", "f64", "f32")
+# Per packed encoding: numpy dtype, array typecode, bytes per value.
+_PACKED = {"f64": ("<f8", "d", 8), "f32": ("<f4", "f", 4)}
+_BIG_ENDIAN = sys.byteorder == "big"
 
 Observation = List[float]
 ResetResult = Tuple[Observation, Dict[str, Any]]
@@ -134,7 +166,70 @@ _encode = json.JSONEncoder(
     allow_nan=False,
     default=_json_default,
 ).encode
-_decode = json.loads
+_decode = _orjson.loads if _orjson is not None else json.loads
+
+
+def decode_numbers(value: Any, encoding: str, rows: Optional[int] = None) -> Any:
+    """Turn an observation (or a batch's observations) from the wire into numbers.
+
+    ``value`` is a JSON array (returned as is) or, in a packed encoding, a base64 string:
+    with numpy it becomes a writable float64 array (shape ``(rows, L)`` when ``rows`` is
+    given), without numpy a list of floats (a list of ``rows`` lists).
+    """
+    if type(value) is not str:
+        return value
+    raw = binascii.a2b_base64(value)
+    dtype, code, width = _PACKED.get(encoding, _PACKED["f64"])
+    if len(raw) % width or (rows and len(raw) % (rows * width)):
+        raise ProtocolError(f"packed observation of {len(raw)} bytes does not split into {encoding} rows")
+    if _np is not None:
+        arr = _np.frombuffer(raw, dtype=dtype).astype(_np.float64)
+        return arr.reshape(rows, -1) if rows else arr
+    values = array.array(code, raw)
+    if _BIG_ENDIAN:  # pragma: no cover - no big-endian CI
+        values.byteswap()
+    flat = values.tolist()
+    if not rows:
+        return flat
+    width_row = len(flat) // rows
+    return [flat[i * width_row : (i + 1) * width_row] for i in range(rows)]
+
+
+def encode_numbers(values: Any, encoding: str) -> bytes:
+    """Base64 (ASCII bytes, no newline) of ``values`` packed as ``encoding``'s floats.
+
+    ``values`` is a sequence of numbers, a sequence of sequences (flattened row by row) or a
+    numpy array.  A JSON session's base64 actions are float64.
+    """
+    dtype, code, _ = _PACKED.get(encoding, _PACKED["f64"])
+    if _np is not None:
+        raw = _np.ascontiguousarray(values, dtype=dtype).tobytes()
+    else:
+        flat = values
+        if flat and not isinstance(flat[0], (int, float)):
+            flat = [x for row in flat for x in _as_list(row)]
+        packed = array.array(code, _as_list(flat))
+        if _BIG_ENDIAN:  # pragma: no cover - no big-endian CI
+            packed.byteswap()
+        raw = packed.tobytes()
+    return binascii.b2a_base64(raw, newline=False)
+
+
+def _non_finite(values: Any, label: str) -> Optional[str]:
+    """``"action[3] is nan"`` for the first non-finite element of ``values`` (or ``None``)."""
+    for i, x in enumerate(_as_list(values)):
+        if isinstance(x, (list, tuple)) or hasattr(x, "tolist") and not hasattr(x, "__float__"):
+            found = _non_finite(x, f"{label}[{i}]")
+            if found:
+                return found
+            continue
+        try:
+            f = float(x)
+        except (TypeError, ValueError):
+            continue
+        if not math.isfinite(f):
+            return f"{label}[{i}] is {f}"
+    return None
 
 # Linux only; None elsewhere.
 _TCP_QUICKACK: Optional[int] = getattr(socket, "TCP_QUICKACK", None)
@@ -209,6 +304,13 @@ class Client:
         self._rfile: Any = None
         self._next_id = 0
         self._lock = threading.Lock()
+        #: The encoding of the session's observations (``make``'s ``encoding``).
+        self.encoding = "json"
+        self._packed: Optional[str] = None
+        self._action_size: Optional[int] = None
+        self._last_use = time.monotonic()
+        self._keepalive: Optional[float] = None
+        self._keepalive_thread: Optional[threading.Thread] = None
         if connect:
             self.connect()
 
@@ -283,6 +385,7 @@ class Client:
 
     def _exchange(self, line: bytes) -> bytes:
         """Send one encoded line and return the reply line (with its ``\\n``)."""
+        self._last_use = time.monotonic()
         sock = self._sock
         if sock is None:
             raise ClientConnectionError("the client is not connected")
@@ -351,35 +454,50 @@ class Client:
                 msg: Dict[str, Any] = {"id": rid, "type": command}
             else:
                 msg = {"id": rid, "type": command, "data": data}
-            line = (_encode(msg) + "\n").encode()
-            raw = self._exchange(line)
-            reply = self._decode_reply(raw)
-            if "error" in reply:
-                err = reply["error"]
-                reply_id = reply.get("id")
-                if reply_id is not None and reply_id != rid:
-                    self._abort()
-                    raise ProtocolError(f"error reply id {reply_id!r} does not match request id {rid}")
-                if type(err) is not dict or type(err.get("code")) is not str:
-                    self._abort()
-                    raise ProtocolError(f"malformed error object: {err!r}")
-                code = err["code"]
-                if (reply_id is None and code in CLOSING_CODES) or code in ALWAYS_CLOSING_CODES:
-                    # A framing or unsolicited error, or a contained server bug: the
-                    # server closes the connection after this line.
-                    self._abort()
-                raise OctopusError(code, str(err.get("message", "")), reply_id, reply)
-            if reply.get("id") != rid:
+            try:
+                line = (_encode(msg) + "\n").encode()
+            except ValueError as exc:
+                # The stdlib says "Out of range float values are not JSON compliant":
+                # name the element instead.
+                where = _non_finite(_action_of(data), "actions" if data and "actions" in data else "action")
+                if where is None:
+                    raise
+                raise ValueError(
+                    f"{where}: an action must be finite numbers in [0, 1] (JSON cannot carry "
+                    "NaN or infinity)"
+                ) from exc
+            return self._roundtrip(line, rid, command)
+
+    def _roundtrip(self, line: bytes, rid: int, command: str) -> Dict[str, Any]:
+        """Exchange an encoded request with id ``rid`` (the lock held) and check its reply."""
+        raw = self._exchange(line)
+        reply = self._decode_reply(raw)
+        if "error" in reply:
+            err = reply["error"]
+            reply_id = reply.get("id")
+            if reply_id is not None and reply_id != rid:
                 self._abort()
-                raise ProtocolError(f"reply id {reply.get('id')!r} does not match request id {rid}")
-            if reply.get("type") != command:
+                raise ProtocolError(f"error reply id {reply_id!r} does not match request id {rid}")
+            if type(err) is not dict or type(err.get("code")) is not str:
                 self._abort()
-                raise ProtocolError(f"reply type {reply.get('type')!r} does not match request type {command!r}")
-            result = reply.get("data", {})
-            if type(result) is not dict:
+                raise ProtocolError(f"malformed error object: {err!r}")
+            code = err["code"]
+            if (reply_id is None and code in CLOSING_CODES) or code in ALWAYS_CLOSING_CODES:
+                # A framing or unsolicited error, or a contained server bug: the
+                # server closes the connection after this line.
                 self._abort()
-                raise ProtocolError(f"reply data is not an object: {result!r}")
-            return result
+            raise OctopusError(code, str(err.get("message", "")), reply_id, reply)
+        if reply.get("id") != rid:
+            self._abort()
+            raise ProtocolError(f"reply id {reply.get('id')!r} does not match request id {rid}")
+        if reply.get("type") != command:
+            self._abort()
+            raise ProtocolError(f"reply type {reply.get('type')!r} does not match request type {command!r}")
+        result = reply.get("data", {})
+        if type(result) is not dict:
+            self._abort()
+            raise ProtocolError(f"reply data is not an object: {result!r}")
+        return result
 
     def raw_exchange(self, line: Union[bytes, str]) -> Dict[str, Any]:
         """Send ``line`` verbatim (a ``\\n`` is appended if missing) and return the decoded reply.
@@ -436,6 +554,7 @@ class Client:
         clamp_actions: Optional[bool] = None,
         count: Optional[int] = None,
         autoreset: Optional[str] = None,
+        encoding: Optional[str] = None,
         **extra: Any,
     ) -> EnvSpec:
         """Create the connection's environment (replacing any previous one).
@@ -450,7 +569,15 @@ class Client:
                 of one (protocol 4.10); use :meth:`reset_batch`,
                 :meth:`step_batch` and :meth:`observe_batch` with it.
             autoreset: A batch's autoreset mode, ``"next_step"`` (the server's
-                default, Gymnasium's ``NEXT_STEP``) or ``"disabled"``.
+                default, Gymnasium's ``NEXT_STEP``), ``"same_step"`` (SB3's
+                convention: the ending step resets, its observation goes into the
+                info's ``final_observation``) or ``"disabled"``.
+            encoding: ``"json"`` (arrays of numbers), ``"f64"`` (base64 of packed
+                float64, bit-exact), ``"f32"`` (base64 of float32, lossy), ``"auto"``
+                (``"f64"`` when the server's ``hello`` listed ``"encoding"``), or
+                ``None`` (the server's default, JSON).  With a packed encoding
+                observations come back as numpy float64 arrays (lists without numpy)
+                and actions are sent packed too; see :attr:`encoding`.
             **extra: Further ``make`` fields, passed through unchanged.
 
         Returns:
@@ -472,6 +599,12 @@ class Client:
             data["count"] = int(count)
         if autoreset is not None:
             data["autoreset"] = autoreset
+        if encoding == "auto":
+            encoding = "f64" if self.supports("encoding") else None
+        if encoding is not None:
+            if encoding not in ENCODINGS:
+                raise ValueError(f"encoding must be one of {', '.join(ENCODINGS)} or 'auto', got {encoding!r}")
+            data["encoding"] = encoding
         data.update(extra)
         reply = self.request("make", data)
         spec = reply.get("spec")
@@ -479,7 +612,45 @@ class Client:
             raise ProtocolError(f"make reply has no spec object: {reply!r}")
         self.env_spec = spec  # type: ignore[assignment]
         self.batch_count = reply.get("count")
+        self.encoding = reply.get("encoding") or "json"
+        self._packed = self.encoding if self.encoding in _PACKED else None
+        try:
+            size = 1
+            for d in spec["action_space"]["shape"]:
+                size *= int(d)
+            self._action_size: Optional[int] = size
+        except (KeyError, TypeError, ValueError):
+            self._action_size = None
         return spec  # type: ignore[return-value]
+
+    def _packable(self, values: Any, rows: Optional[int]) -> Any:
+        """``values`` ready to pack when they have the session's action shape (``rows``
+        actions, or one when ``None``), else ``None`` (then they go as JSON)."""
+        size = getattr(self, "_action_size", None)
+        if size is None:
+            return None
+        shape = (size,) if rows is None else (rows, size)
+        if _np is not None:
+            try:
+                arr = _np.asarray(values, dtype=_np.float64)
+            except (TypeError, ValueError):
+                return None
+            return arr if arr.shape == shape else None
+        try:
+            flat = [float(x) for x in _as_list(values)] if rows is None else [
+                float(x) for row in _as_list(values) for x in _as_list(row)
+            ]
+        except (TypeError, ValueError):
+            return None
+        if rows is not None and (len(_as_list(values)) != rows or any(len(_as_list(r)) != size for r in _as_list(values))):
+            return None
+        return flat if len(flat) == size * (rows or 1) else None
+
+    def supports(self, capability: str) -> bool:
+        """Whether the server listed ``capability`` in its ``hello`` reply (``False`` before
+        :meth:`hello`)."""
+        info = self.server_info
+        return bool(info) and capability in (info.get("capabilities") or ())
 
     def spec(self) -> EnvSpec:
         """Return the spec of the connection's environment (the ``spec`` command)."""
@@ -516,7 +687,7 @@ class Client:
         reply = self.request("reset", data)
         if "observation" not in reply:
             raise ProtocolError(f"reset reply lacks field 'observation': {reply!r}")
-        return reply["observation"], reply.get("info", {})
+        return decode_numbers(reply["observation"], self.encoding), reply.get("info", {})
 
     def step(self, action: Action) -> StepResult:
         """Apply one action; returns ``(observation, reward, terminated, truncated, info)``.
@@ -525,13 +696,30 @@ class Client:
             action: One number in [0, 1] per action dimension (a list, tuple or numpy array).
 
         Raises:
-            OctopusError: ``bad_action``, ``no_episode``, ``episode_over``, ``no_env``.
-            ValueError: The action holds NaN or infinity.
+            OctopusError: ``bad_action`` (naming the bad element), ``no_episode``,
+                ``episode_over``, ``no_env``.
+            ValueError: The action holds NaN or infinity and could not be packed (the
+                message names the element).
+
+        In a packed session an action of the right shape is sent as base64 (the server
+        names a NaN by index); anything else is sent as a JSON array, so that the
+        server's ``bad_action`` names what is wrong exactly as in a JSON session.
         """
-        reply = self.request("step", {"action": _as_list(action)})
+        packed = self._packed
+        values = None if packed is None else self._packable(action, None)
+        if values is None:
+            reply = self.request("step", {"action": _as_list(action)})
+        else:
+            # The hot path: no dict, no JSON encoder, one format of ready bytes.
+            payload = encode_numbers(values, packed)
+            with self._lock:
+                self._next_id += 1
+                rid = self._next_id
+                line = b'{"id":%d,"type":"step","data":{"action":"%s"}}\n' % (rid, payload)
+                reply = self._roundtrip(line, rid, "step")
         try:
             return (
-                reply["observation"],
+                decode_numbers(reply["observation"], self.encoding),
                 reply["reward"],
                 reply["terminated"],
                 reply["truncated"],
@@ -544,14 +732,19 @@ class Client:
         self,
         seed: Union[int, Sequence[Optional[int]], None] = None,
         options: Optional[Mapping[str, Any]] = None,
+        mask: Optional[Sequence[bool]] = None,
     ) -> BatchResetResult:
-        """Start a new episode in every environment of a batch.
+        """Start a new episode in every environment of a batch (or those of ``mask``).
 
         Args:
             seed: ``None`` (each environment keeps its seed in force and starts
                 its next episode), an integer ``s`` (environment ``i`` gets
                 ``s + i``), or a list with one seed (or ``None``) per environment.
             options: Reset options, the same for every environment.
+            mask: Reset only the environments whose entry is true (protocol 4.10,
+                capability ``"partial_reset"``); the others keep their episode, their
+                observation is the current one and their info ``None``.  With a list
+                of seeds, the seeds of the others must be ``None``.
 
         Returns:
             ``(observations, infos)``, one entry per environment.
@@ -568,9 +761,11 @@ class Client:
                 data["seeds"] = [None if s is None else operator.index(s) for s in _as_list(seed)]
         if options is not None:
             data["options"] = options
+        if mask is not None:
+            data["mask"] = [bool(m) for m in _as_list(mask)]
         reply = self.request("reset", data)
         try:
-            return reply["observations"], reply["infos"]
+            return decode_numbers(reply["observations"], self.encoding, self.batch_count), reply["infos"]
         except KeyError as exc:
             raise ProtocolError(f"batch reset reply lacks field {exc}: {reply!r}") from None
 
@@ -583,18 +778,33 @@ class Client:
 
         Returns:
             ``(observations, rewards, terminated, truncated, infos)``, each a list
-            with one entry per environment.  With ``next_step`` autoreset an
+            with one entry per environment (observations: a ``(count, L)`` float64
+            array in a packed encoding, with numpy).  With ``next_step`` autoreset an
             environment whose episode ended on the previous step is reset instead
-            (reward 0, its info's ``autoreset`` holds the new seed and episode).
+            (reward 0, its info's ``autoreset`` holds the new seed and episode); with
+            ``same_step`` the ending step resets it, its observation is the new
+            episode's first and its info's ``final_observation`` the ending one
+            (decoded, see :meth:`final_observation`).
 
         Raises:
             OctopusError: ``bad_action`` naming the environment (nothing steps),
                 ``no_episode``, ``episode_over`` (autoreset disabled), ``no_env``.
+            ValueError: NaN or infinity that could not be packed (named).
         """
-        reply = self.request("step", {"actions": [_as_list(a) for a in _as_list(actions)]})
+        packed = self._packed
+        values = None if packed is None else self._packable(actions, self.batch_count)
+        if values is None:
+            reply = self.request("step", {"actions": [_as_list(a) for a in _as_list(actions)]})
+        else:
+            payload = encode_numbers(values, packed)
+            with self._lock:
+                self._next_id += 1
+                rid = self._next_id
+                line = b'{"id":%d,"type":"step","data":{"actions":"%s"}}\n' % (rid, payload)
+                reply = self._roundtrip(line, rid, "step")
         try:
             return (
-                reply["observations"],
+                decode_numbers(reply["observations"], self.encoding, self.batch_count),
                 reply["rewards"],
                 reply["terminated"],
                 reply["truncated"],
@@ -608,14 +818,19 @@ class Client:
         reply = self.request("observe")
         if "observations" not in reply:
             raise ProtocolError(f"observe reply lacks field 'observations': {reply!r}")
-        return reply["observations"]
+        return decode_numbers(reply["observations"], self.encoding, self.batch_count)
 
     def observe(self) -> Observation:
         """Return the current observation without advancing the simulation."""
         reply = self.request("observe")
         if "observation" not in reply:
             raise ProtocolError(f"observe reply lacks field 'observation': {reply!r}")
-        return reply["observation"]
+        return decode_numbers(reply["observation"], self.encoding)
+
+    def final_observation(self, info: Mapping[str, Any]) -> Any:
+        """The decoded ``final_observation`` of a same-step batch info (``None`` if absent)."""
+        value = info.get("final_observation")
+        return None if value is None else decode_numbers(value, self.encoding)
 
     def get_state(self) -> Any:
         """Return the environment's complete state (an opaque JSON value)."""
@@ -642,6 +857,43 @@ class Client:
         finally:
             self._abort()
 
+    # ------------------------------------------------------------------ keep-alive
+
+    def keep_alive(self, interval: Optional[float]) -> None:
+        """Send a cheap request whenever the connection has been idle for ``interval`` s.
+
+        A server closes sessions idle longer than its ``idle_timeout_s`` (``hello``'s
+        ``limits``; ``octopus serve --idle-timeout``, 300 s by default).  A notebook that
+        pauses between cells would lose its environment; with a keep-alive below that
+        timeout a background thread sends ``spec`` on the idle connection (any reply,
+        even an error, counts as activity).  ``None`` or ``0`` stops it.  The thread holds
+        only a weak reference, so it never keeps the client alive.
+        """
+        self._keepalive = interval if interval and interval > 0 else None
+        if self._keepalive is None or (self._keepalive_thread and self._keepalive_thread.is_alive()):
+            return
+        thread = threading.Thread(
+            target=_keep_alive_loop, args=(weakref.ref(self),), name="octopus-keepalive", daemon=True
+        )
+        self._keepalive_thread = thread
+        thread.start()
+
+    def _ping(self) -> None:
+        """One keep-alive request, unless the connection is busy or closed."""
+        if self._sock is None or not self._lock.acquire(blocking=False):
+            return
+        try:
+            self._next_id += 1
+            rid = self._next_id
+            try:
+                self._roundtrip(b'{"id":%d,"type":"spec"}\n' % rid, rid, "spec")
+            except OctopusError:
+                pass
+        except (ClientConnectionError, ClientTimeoutError, ProtocolError):
+            pass  # the connection is closed now; the next request says so
+        finally:
+            self._lock.release()
+
     # ------------------------------------------------------------------ niceties
 
     def __enter__(self) -> "Client":
@@ -661,6 +913,30 @@ class Client:
     def __repr__(self) -> str:
         state = "connected" if self._sock is not None else "closed"
         return f"<Client {self.host}:{self.port} {state}>"
+
+
+def _action_of(data: Any) -> Any:
+    """The action(s) of a request's data, for naming a non-finite element."""
+    if isinstance(data, Mapping):
+        return data.get("action", data.get("actions", ()))
+    return ()
+
+
+def _keep_alive_loop(ref: "weakref.ReferenceType[Client]") -> None:
+    """Body of the keep-alive thread: ping the client while it lives and wants it."""
+    while True:
+        client = ref()
+        if client is None or client._keepalive is None:
+            return
+        interval = client._keepalive
+        idle = time.monotonic() - client._last_use
+        if idle >= interval and client._sock is not None:
+            client._ping()
+            wait = interval
+        else:
+            wait = max(interval - idle, 0.05)
+        del client
+        time.sleep(wait)
 
 
 def connect(

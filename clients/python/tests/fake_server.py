@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import base64
 import json
 import math
 import random
 import socket
+import struct
 import threading
 from typing import Callable, List, Optional
 
@@ -181,11 +183,20 @@ def fake_spec() -> dict:
     }
 
 
-def fake_env_handler(finite_space: bool = False) -> Handler:
-    """A deterministic stand-in for the server: same seed + actions -> same observations."""
+def fake_env_handler(finite_space: bool = False, capabilities: Optional[List[str]] = None) -> Handler:
+    """A deterministic stand-in for the server: same seed + actions -> same observations.
+
+    With ``capabilities`` (e.g. ``["encoding"]``) its ``hello`` lists them, and ``make`` with
+    ``"encoding": "f64"`` makes it send observations as base64 and accept base64 actions.
+    """
 
     def handler(conn: socket.socket, reader: LineReader) -> None:
         spec = fake_spec()
+        packed = False
+
+        def wire(values: List[float]) -> object:
+            return base64.b64encode(struct.pack(f"<{len(values)}d", *values)).decode() if packed else values
+
         if finite_space:
             spec["observation_space"]["low"][-1] = -1000.0
             spec["observation_space"]["high"][-1] = 1000.0
@@ -207,9 +218,16 @@ def fake_env_handler(finite_space: bool = False) -> Handler:
                 conn.sendall(dumps({"id": rid, "error": {"code": code, "message": message}}))
 
             if kind == "hello":
-                ok({"server": "fake", "version": "0.0.0", "protocol": 1})
+                hello = {"server": "fake", "version": "0.0.0", "protocol": 1}
+                if capabilities is not None:
+                    hello["capabilities"] = list(capabilities)
+                    hello["limits"] = {"idle_timeout_s": 300}
+                ok(hello)
             elif kind == "make":
                 made, obs, t, over = True, [0.0] * OBS_DIM, 0, False
+                packed = data.get("encoding") == "f64"
+                ok({"spec": spec, **({"encoding": data["encoding"]} if "encoding" in data else {})})
+            elif kind == "spec":
                 ok({"spec": spec})
             elif not made and kind in ("reset", "step", "observe"):
                 err("no_env", "make first")
@@ -218,9 +236,12 @@ def fake_env_handler(finite_space: bool = False) -> Handler:
                 rng = random.Random(seed)
                 obs = [rng.uniform(-1, 1) for _ in range(OBS_DIM)]
                 t, over = 0, False
-                ok({"observation": obs, "info": {"seed": seed, "episode": 1}})
+                ok({"observation": wire(obs), "info": {"seed": seed, "episode": 1}})
             elif kind == "step":
                 action = data.get("action")
+                if packed and isinstance(action, str):
+                    raw = base64.b64decode(action)
+                    action = list(struct.unpack(f"<{len(raw) // 8}d", raw))
                 if not isinstance(action, list) or len(action) != ACT_DIM:
                     err("bad_action", f"action must have {ACT_DIM} values")
                     continue
@@ -237,7 +258,7 @@ def fake_env_handler(finite_space: bool = False) -> Handler:
                 over = truncated
                 ok(
                     {
-                        "observation": obs,
+                        "observation": wire(obs),
                         "reward": -sum(action),
                         "terminated": False,
                         "truncated": truncated,
@@ -250,7 +271,7 @@ def fake_env_handler(finite_space: bool = False) -> Handler:
                     }
                 )
             elif kind == "observe":
-                ok({"observation": obs})
+                ok({"observation": wire(obs) if obs is not None else obs})
             elif kind == "close":
                 ok({})
                 return
