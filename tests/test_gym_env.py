@@ -72,7 +72,7 @@ def test_gym_seeding_is_reproducible_across_envs(server):
         assert np.array_equal(ra[0], rb[0]) and ra[1:] == rb[1:]
     _, ia = a.reset()
     _, ib = b.reset()
-    assert ia["seed"] == ib["seed"]  # drawn from np_random seeded by 77
+    assert ia["seed"] == ib["seed"] == 77 and ia["episode_index"] == 1  # the next episode of seed 77
     a.close()
     b.close()
 

@@ -53,16 +53,32 @@ def test_env_spaces_observations_and_step(server):
     assert not env.client.connected
 
 
-def test_reset_without_seed_draws_the_server_seed_from_np_random(server):
+def test_unseeded_resets_draw_a_seed_once_then_continue_the_seed_in_force(server):
+    # As the batched vector env does on autoreset, so that SyncVectorEnv agrees with it.
+    import json
+
     env = OctopusArmEnv("fake", server.host, server.port, timeout=5)
+    env.reset()
+    env.reset()
     env.reset(seed=11)
-    _, info_a = env.reset()
-    env.reset(seed=11)
-    _, info_b = env.reset()
-    _, info_c = env.reset()
-    assert info_a["seed"] == info_b["seed"]
-    assert info_c["seed"] != info_a["seed"]
-    assert 0 <= info_a["seed"] < 2**53
+    env.reset()
+    env.close()
+    resets = [json.loads(x).get("data") or {} for x in server.received if b'"reset"' in x]
+    assert 0 <= resets[0]["seed"] < 2**53
+    assert "seed" not in resets[1]
+    assert resets[2]["seed"] == 11
+    assert "seed" not in resets[3]
+    twin = OctopusArmEnv("fake", server.host, server.port, timeout=5)
+    twin.reset()
+    twin.close()
+    first = json.loads([x for x in server.received if b'"reset"' in x][-1])["data"]["seed"]
+    assert first != resets[0]["seed"], "two unseeded environments draw different seeds"
+
+
+def test_reset_info_does_not_collide_with_episode_statistics(server):
+    env = OctopusArmEnv("fake", server.host, server.port, timeout=5)
+    _, info = env.reset(seed=4)
+    assert "episode" not in info and info["seed"] == 4 and "episode_index" in info
     env.close()
 
 
@@ -97,15 +113,26 @@ def test_server_errors_surface_as_octopus_error(server):
     env.close()
 
 
-def test_render_mode_other_than_none_is_refused(server):
-    with pytest.raises(ValueError):
-        OctopusArmEnv("fake", server.host, server.port, render_mode="human")
+def test_unknown_render_mode_is_refused(server):
+    with pytest.raises(ValueError, match="render_mode"):
+        OctopusArmEnv("fake", server.host, server.port, render_mode="ansi")
 
 
 def test_registered_ids():
     for env_id in ENV_IDS:
-        assert gymnasium.spec(env_id).entry_point == "octopus_arm.gym:OctopusArmEnv"
+        spec = gymnasium.spec(env_id)
+        assert spec.entry_point == "octopus_arm.gym:OctopusArmEnv"
+        assert spec.vector_entry_point == "octopus_arm.vector:OctopusArmVectorEnv"
     assert gymnasium.spec("OctopusArmTarget-v0").kwargs == {"scene": "target"}
+    assert gymnasium.spec("OctopusArmTarget-v0").max_episode_steps == 1000
+    assert gymnasium.spec("OctopusArmArm20-v0").kwargs == {"compartments": 20}
+    assert gymnasium.spec("OctopusArmReach-v0").max_episode_steps > 0
+
+
+def test_max_episode_steps_comes_from_the_scene_for_the_generic_id(server):
+    env = gymnasium.make("OctopusArm-v0", scene="fake", host=server.host, port=server.port, timeout=5)
+    assert env.spec.max_episode_steps == fake_spec()["time_limit"]
+    env.close()
 
 
 def test_check_env_passes_without_warnings(server):
