@@ -2,7 +2,8 @@
 """Environment steps per second of the Python ``OctopusArmVectorEnv`` (one connection, one batch).
 
 Starts ``target/release/octopus serve --port 0 --sim-threads T`` (or ``$OCTOPUS_BIN``, or
-``--bin``) for each ``--threads`` value and measures, for each ``--counts`` N, Gymnasium's own
+``--bin``; through :func:`octopus_arm.spawn_server`) for each ``--threads`` value and measures,
+for each ``--counts`` N and ``--encoding``, Gymnasium's own
 ``gymnasium.utils.performance.benchmark_vector_step`` (random actions from the action space,
 autoreset steps not counted) on the food scene. Prints a Markdown table. This includes the
 Python side (JSON encoding and decoding, numpy conversions); ``cargo run --release -p
@@ -15,32 +16,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
-import subprocess
 import sys
 from pathlib import Path
-from typing import List, Tuple
+from typing import List
+
+from gymnasium.utils.performance import benchmark_vector_step
+
+from octopus_arm import spawn_server
+from octopus_arm.vector import OctopusArmVectorEnv
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "clients" / "python"))
-
-from gymnasium.utils.performance import benchmark_vector_step  # noqa: E402
-
-from octopus_arm.vector import OctopusArmVectorEnv  # noqa: E402
-
-
-def start_server(binary: Path, threads: int) -> Tuple[subprocess.Popen, str, int]:
-    if not binary.is_file():
-        sys.exit(f"bench_batch: no server binary at {binary}; `cargo build --release -p octopus-cli`")
-    args = [str(binary), "serve", "--port", "0", "--log-level", "warn", "--sim-threads", str(threads)]
-    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stdin=subprocess.DEVNULL)
-    assert proc.stdout is not None
-    line = proc.stdout.readline().decode()
-    m = re.search(r"listening on (\S+):(\d+)", line)
-    if not m:
-        proc.kill()
-        sys.exit(f"bench_batch: unexpected first line from the server: {line!r}")
-    return proc, m.group(1).strip("[]"), int(m.group(2))
 
 
 def ints(text: str) -> List[int]:
@@ -55,23 +40,20 @@ def main() -> None:
     ap.add_argument("--counts", type=ints, default=[1, 8, 64])
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--scene", default="food")
+    ap.add_argument("--encoding", default="auto", help="json, f64, f32 or auto (f64 when offered)")
     args = ap.parse_args()
 
     rates = {}
     for threads in args.threads:
-        proc, host, port = start_server(args.bin, threads)
-        try:
+        with spawn_server("--log-level", "warn", "--sim-threads", str(threads), binary=args.bin) as srv:
             for n in args.counts:
-                envs = OctopusArmVectorEnv(n, args.scene, host, port, timeout=120)
+                envs = OctopusArmVectorEnv(n, args.scene, srv.host, srv.port, timeout=120, encoding=args.encoding)
                 try:
                     rate = benchmark_vector_step(envs, target_duration=args.seconds, seed=0)
                 finally:
                     envs.close()
                 rates[threads, n] = rate
                 print(f"threads {threads}, N {n}: {rate:.0f} env-steps/s", file=sys.stderr)
-        finally:
-            proc.terminate()
-            proc.wait(10)
     heads = " | ".join(f"{t} thread{'s' if t > 1 else ''}" for t in args.threads)
     print(f"| N | {heads} |" + (" ratio |" if len(args.threads) > 1 else ""))
     print("|---|" + "---|" * len(args.threads) + ("---|" if len(args.threads) > 1 else ""))
