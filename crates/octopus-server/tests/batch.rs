@@ -288,8 +288,14 @@ async fn bad_requests_leave_every_env_unstepped() {
             "bad_action",
             "actions[1] is a number".to_string(),
         ),
+        // A string is base64 of packed values (PROTOCOL.md 4.12); "all" is not valid base64.
         (
             json!("all"),
+            "bad_action",
+            "actions (base64) is not valid base64".to_string(),
+        ),
+        (
+            json!(true),
             "bad_request",
             "invalid `step` data".to_string(),
         ),
