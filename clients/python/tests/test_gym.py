@@ -172,3 +172,20 @@ def test_finite_bounds_silences_check_env_and_keeps_limits():
         assert space.high[-1] == np.finfo(np.float64).max and space.low[-1] == -np.finfo(np.float64).max
         assert space.low[0] == -10.0 and space.high[0] == 10.0
         env.close()
+
+
+def test_the_vector_env_imports_on_gymnasium_1_0_without_autoreset_mode():
+    # gymnasium 1.0.0 (allowed by the `gymnasium>=1.0` bound) has no AutoresetMode; checked
+    # by hand against 1.0.0 in a venv of its own, and here by hiding the name.
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium.vector as gv; del gv.AutoresetMode; "
+        "import octopus_arm.vector as v; "
+        "assert v.AutoresetMode is None; "
+        "assert 'autoreset_mode' not in v.OctopusArmVectorEnv.metadata; "
+        "print('ok')"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
