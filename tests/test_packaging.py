@@ -90,5 +90,5 @@ def test_the_two_pyprojects_declare_the_same_package():
     assert project["dependencies"] == client["dependencies"] == []
     assert project["requires-python"] == client["requires-python"]
     maturin = wheel["tool"]["maturin"]
-    assert maturin["bindings"] == "bin" and maturin["python-packages"] == ["octopus_arm"]
+    assert maturin["bindings"] == "bin" and maturin["module-name"] == "octopus_arm"
     assert (REPO / maturin["manifest-path"]).is_file()
