@@ -1,12 +1,14 @@
 //! Command-line arguments of `octopus` (clap derive).
 
 use clap::{Args, Parser, Subcommand};
+use octopus_server::budget::{default_max_memory, default_max_session_memory};
 use octopus_server::disk_quota::{default_share, DiskLimits, DiskQuota, DEFAULT_RECORD_MAX_FILES};
 use octopus_server::legacy::LegacyConfig;
 use octopus_server::limits::{
-    default_sim_threads, AccessToken, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S, DEFAULT_LEGACY_SCENE,
-    DEFAULT_MAX_BATCH, DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS, DEFAULT_MAX_FOOD,
-    DEFAULT_MAX_TARGETS, DEFAULT_PORT, TOKEN_ENV,
+    default_sim_threads, AccessToken, DEFAULT_AUTH_TIMEOUT_S, DEFAULT_BIND, DEFAULT_IDLE_TIMEOUT_S,
+    DEFAULT_LEGACY_SCENE, DEFAULT_MAX_BATCH, DEFAULT_MAX_COMPARTMENTS, DEFAULT_MAX_CONNECTIONS,
+    DEFAULT_MAX_FOOD, DEFAULT_MAX_STEP_SECONDS, DEFAULT_MAX_TARGETS, DEFAULT_MAX_UNAUTHENTICATED,
+    DEFAULT_PORT, DEFAULT_SHUTDOWN_GRACE_S, DEFAULT_WRITE_TIMEOUT_S, TOKEN_ENV,
 };
 use octopus_server::Config;
 use std::net::IpAddr;
@@ -228,6 +230,41 @@ pub struct ServeArgs {
     /// --record-max-files].
     #[arg(long, value_parser = at_least_one_u64)]
     pub record_max_session_files: Option<u64>,
+
+    /// Memory all sessions together may reserve for environments, batches and
+    /// buffers, e.g. `8GiB`; a `make` that does not fit gets `over_budget`
+    /// [default: half of the machine's memory (or of the cgroup limit)].
+    #[arg(long, value_parser = parse_bytes)]
+    pub max_memory: Option<u64>,
+
+    /// Memory one session may reserve [default: a quarter of --max-memory].
+    #[arg(long, value_parser = parse_bytes)]
+    pub max_session_memory: Option<u64>,
+
+    /// CPU seconds one request may use (summed over threads): a request
+    /// estimated to need more gets `over_budget`, one that does gets
+    /// `deadline_exceeded`.
+    #[arg(long, default_value_t = DEFAULT_MAX_STEP_SECONDS, value_parser = positive_seconds)]
+    pub max_step_seconds: f64,
+
+    /// Seconds shutdown (SIGINT/SIGTERM) waits for requests in flight and
+    /// replies being written; then everything left is cancelled.
+    #[arg(long, default_value_t = DEFAULT_SHUTDOWN_GRACE_S)]
+    pub shutdown_grace: u64,
+
+    /// Seconds a reply may take to be written before a client that does not
+    /// read is dropped.
+    #[arg(long, default_value_t = DEFAULT_WRITE_TIMEOUT_S, value_parser = at_least_one_u64)]
+    pub write_timeout: u64,
+
+    /// With --token: seconds a connection has to send an accepted hello.
+    #[arg(long, default_value_t = DEFAULT_AUTH_TIMEOUT_S, value_parser = at_least_one_u64)]
+    pub auth_timeout: u64,
+
+    /// With --token: connections that may wait to authenticate at once (the
+    /// oldest is closed to make room for a new one).
+    #[arg(long, default_value_t = DEFAULT_MAX_UNAUTHENTICATED, value_parser = at_least_one)]
+    pub max_unauthenticated: usize,
 }
 
 impl ServeArgs {
@@ -248,6 +285,7 @@ impl ServeArgs {
                 self.bind
             ));
         }
+        let max_memory = self.max_memory.unwrap_or_else(default_max_memory);
         Ok(Config {
             default_scene: self.scene.clone(),
             max_connections: self.max_connections,
@@ -262,6 +300,15 @@ impl ServeArgs {
             sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
             // Set by the caller once the suite and the log are open.
             evaluation: None,
+            max_memory,
+            max_session_memory: self
+                .max_session_memory
+                .unwrap_or_else(|| default_max_session_memory(max_memory)),
+            max_step_time: Duration::from_secs_f64(self.max_step_seconds),
+            shutdown_grace: Duration::from_secs(self.shutdown_grace),
+            write_timeout: Duration::from_secs(self.write_timeout),
+            auth_timeout: Duration::from_secs(self.auth_timeout),
+            max_unauthenticated: self.max_unauthenticated,
         })
     }
 
@@ -324,6 +371,18 @@ fn at_least_one_u64(s: &str) -> Result<u64, String> {
 /// Parses a size of at least one byte: a number of bytes, or with a unit
 /// (`KiB`, `MiB`, `GiB`, `TiB` are powers of 1024; `KB`, `MB`, `GB`, `TB`
 /// powers of 1000).
+/// A positive, finite number of seconds.
+fn positive_seconds(s: &str) -> Result<f64, String> {
+    let x: f64 = s
+        .parse()
+        .map_err(|e| format!("{s:?} is not a number: {e}"))?;
+    if x.is_finite() && x > 0.0 && x < 1e9 {
+        Ok(x)
+    } else {
+        Err(format!("{s} must be a positive number of seconds"))
+    }
+}
+
 fn parse_bytes(s: &str) -> Result<u64, String> {
     match s.trim().parse::<bytesize::ByteSize>() {
         Ok(size) if size.as_u64() == 0 => Err("must be at least 1 byte".to_string()),

@@ -16,6 +16,12 @@ use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
 use tracing_subscriber::EnvFilter;
 
+// NOTE: mimalloc returns freed memory to the system promptly; with glibc's allocator a
+// server that had served a big batch stayed at its peak resident size after the session
+// closed (the memory budget counts what sessions hold, so the process should too).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
@@ -226,6 +232,32 @@ fn bench(args: &args::BenchArgs) -> ExitCode {
     }
 }
 
+/// Raises the soft limit on open files to the hard limit, as servers do: each session
+/// holds a socket (and a recording file), and the default soft limit (often 1024) is below
+/// what `--max-connections` allows. The server survives running out (its accept loop backs
+/// off), but it should not run out early; warn when even the hard limit is tight.
+fn raise_file_limit(max_connections: usize) {
+    use nix::sys::resource::{getrlimit, setrlimit, Resource};
+    let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE) else {
+        return;
+    };
+    if soft < hard && setrlimit(Resource::RLIMIT_NOFILE, hard, hard).is_err() {
+        tracing::warn!(soft, hard, "cannot raise the open-file limit");
+    }
+    let limit = getrlimit(Resource::RLIMIT_NOFILE).map_or(soft, |(s, _)| s);
+    // A session can hold its socket and a recording; the listeners, logs and runtime
+    // need some more.
+    let needed = 2 * max_connections as u64 + 64;
+    if limit < needed {
+        tracing::warn!(
+            open_file_limit = limit,
+            max_connections,
+            "the open-file limit is low for --max-connections: connections beyond it wait \
+             (the accept loop backs off) until sessions close"
+        );
+    }
+}
+
 /// Runs the server until SIGINT or SIGTERM.
 fn serve(args: ServeArgs) -> ExitCode {
     if let Err(e) = init_logging(args.log_level.as_deref()) {
@@ -258,6 +290,7 @@ fn serve(args: ServeArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     }
+    raise_file_limit(config.max_connections);
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(rt) => rt,
         Err(e) => {

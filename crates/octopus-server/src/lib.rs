@@ -15,6 +15,7 @@
 //! - [`protocol`]: the wire types (requests, replies, errors), defined once.
 //! - [`strict`]: reading them from JSON with objects as objects (no
 //!   array-for-struct leniency).
+//! - [`encoding`]: the compact base64 form of observations and actions.
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: a session's environment and the handle its connection works it through.
 //! - [`exec`]: the executor: worker threads, a fair queue of sliced work, cancellation.
@@ -47,6 +48,7 @@ pub mod budget;
 pub mod command;
 pub mod connection;
 pub mod disk_quota;
+pub mod encoding;
 pub mod error;
 pub mod escape;
 pub mod evaluate;

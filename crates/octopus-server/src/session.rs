@@ -32,6 +32,8 @@ pub struct Session {
     pub env: Option<Env>,
     /// The `clamp_actions` setting of that `make`.
     pub clamp_actions: bool,
+    /// The `encoding` of that `make` (JSON arrays when it named none).
+    pub encoding: crate::encoding::Encoding,
     /// The environments made by the last successful `make` with a `count`;
     /// while there is a batch, `env` is `None`.
     pub batch: Option<Batch>,
@@ -62,6 +64,7 @@ impl Session {
             id,
             env: None,
             clamp_actions: false,
+            encoding: Default::default(),
             batch: None,
             recorder: None,
             reservation: None,
@@ -265,21 +268,34 @@ impl SimHandle {
     /// Runs independent pieces of work on the executor at once (each in slices), charged
     /// to this session, and returns their outputs in order. Dropping the future cancels
     /// them all.
-    pub async fn run_parts<W: Work>(&self, parts: Vec<W>) -> Result<Vec<W::Output>, ProtoError> {
+    ///
+    /// The first part's first slice may run on the calling task if `inline`. A part that
+    /// is lost (it panicked, or the workers stopped) fails the request and the session.
+    pub async fn run_parts<W: Work>(
+        &self,
+        parts: Vec<W>,
+        inline: bool,
+    ) -> Result<Vec<W::Output>, ProtoError> {
         let runs = parts
             .into_iter()
-            .map(|w| self.exec.run(&self.clock, w))
+            .enumerate()
+            .map(|(i, w)| self.exec.run_with(&self.clock, w, inline && i == 0))
             .collect::<Vec<_>>();
         let outs = futures_util::future::join_all(runs).await;
-        outs.into_iter()
-            .map(|o| {
-                o.map_err(|_| {
-                    ProtoError::internal(
-                        "the simulation workers stopped while handling this request",
-                    )
-                })
-            })
-            .collect()
+        let mut done = Vec::with_capacity(outs.len());
+        for out in outs {
+            match out {
+                Ok(out) => done.push(out),
+                Err(_) => {
+                    self.failed.store(true, Ordering::SeqCst);
+                    return Err(ProtoError::internal(
+                        "the simulation failed while handling this request (a server bug, \
+                         logged); the session is closed: reconnect and send make",
+                    ));
+                }
+            }
+        }
+        Ok(done)
     }
 
     /// Runs a closure that needs no session (parsing a big request, writing a big reply)

@@ -7,11 +7,14 @@
 //! {"id":2,"type":"make","data":{"spec":{"scene":"food","variant":"described",..}}}
 //! {"id":3,"type":"make","data":{"scene":"food","count":8,"autoreset":"next_step"}}
 //! {"id":3,"type":"make","data":{"spec":{..},"count":8,"autoreset":"next_step"}}
+//! {"id":4,"type":"make","data":{"scene":"food","count":8,"autoreset":"same_step","encoding":"f64"}}
+//! {"id":4,"type":"make","data":{"spec":{..},"count":8,"autoreset":"same_step","encoding":"f64"}}
 //! ```
 
 use super::Context;
 use crate::batch::Batch;
 use crate::budget::{Account, Reservation};
+use crate::encoding::Encoding;
 use crate::error::{ErrorCode, ProtoError};
 use crate::escape::Escaped;
 use crate::limits::{
@@ -63,6 +66,8 @@ struct PartialBatch {
     count: usize,
     autoreset: AutoresetMode,
     clamp: bool,
+    /// The encoding the request named (echoed), if any.
+    encoding: Option<Encoding>,
     admitted: Admitted,
 }
 
@@ -150,6 +155,7 @@ impl MakeWork {
                 count,
                 autoreset: request.autoreset.unwrap_or_default(),
                 clamp,
+                encoding: request.encoding,
                 admitted,
             });
             return Ok(None);
@@ -162,8 +168,12 @@ impl MakeWork {
         session.env = Some(env);
         session.batch = None;
         session.clamp_actions = clamp;
+        session.encoding = request.encoding.unwrap_or_default();
         install_budget(session, admitted);
-        Ok(Some(ReplyBody::Make(SpecReply { spec })))
+        Ok(Some(ReplyBody::Make(SpecReply {
+            spec,
+            encoding: request.encoding,
+        })))
     }
 }
 
@@ -173,22 +183,25 @@ fn install_batch(session: &mut Session, partial: PartialBatch) -> ReplyBody {
         count,
         autoreset,
         clamp,
+        encoding,
         admitted,
     } = partial;
     // The first environment was built, the others copied from it while it was fresh: put
     // it last, as `Batch::new` did, so every environment is a copy but one.
     envs.rotate_left(1);
-    let batch = Batch::from_envs(envs, autoreset);
+    let batch = Batch::from_envs(envs, autoreset, encoding.unwrap_or_default());
     let spec = batch.spec().clone();
     session.env = None;
     session.recorder = None;
     session.batch = Some(batch);
     session.clamp_actions = clamp;
+    session.encoding = encoding.unwrap_or_default();
     install_budget(session, admitted);
     ReplyBody::BatchMake(BatchSpecReply {
         spec,
         count,
         autoreset,
+        encoding,
     })
 }
 

@@ -12,15 +12,15 @@ use super::log::{LogLine, SummaryRecord};
 use super::seeds::{episode_seed, seed_hash};
 use super::{sanitize_agent, score, Evaluation};
 use crate::command::{Command, Context};
+use crate::encoding::Encoding;
 use crate::error::{ErrorCode, ProtoError};
 use crate::escape::Escaped;
 use crate::protocol::{
-    json_kind, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply, EvalStepReply,
-    EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
+    json_kind, ActionData, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply,
+    EvalStepReply, EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
 };
 use crate::session::SimHandle;
 use octopus_sim::{Env, ResetOptions};
-use serde_json::Value;
 use std::sync::Arc;
 use std::time::Instant;
 use tracing::{error, info};
@@ -173,6 +173,7 @@ impl AgentRun {
         sim.call(|session| {
             Ok(ReplyBody::Spec(SpecReply {
                 spec: session.env()?.spec().clone(),
+                encoding: None,
             }))
         })
         .await
@@ -191,7 +192,7 @@ impl AgentRun {
 
     async fn step(
         &mut self,
-        action: Vec<Value>,
+        action: ActionData,
         arrived: Instant,
         sim: &SimHandle,
     ) -> Result<ReplyBody, ProtoError> {
@@ -250,7 +251,7 @@ impl AgentRun {
         }
         Ok(ReplyBody::EvalStep(EvalStepReply {
             step: StepReply {
-                observation,
+                observation: observation.into(),
                 reward: outcome.reward,
                 terminated: outcome.terminated,
                 truncated: outcome.truncated,
@@ -311,7 +312,13 @@ impl AgentRun {
             .await
             .map_err(|_| ProtoError::internal("the results log writer failed"))?;
         self.summarized = true;
-        self.print_table("complete");
+        // A summary that did not reach the log leaves the run incomplete on disk, so the
+        // operator is not told otherwise.
+        self.print_table(if written.is_ok() {
+            "complete"
+        } else {
+            "incomplete: the results log cannot be written"
+        });
         written.map_err(|e| {
             error!(cause = %e, "results log");
             ProtoError::internal("the server cannot write its results log")
@@ -422,13 +429,14 @@ impl AgentRun {
         let Some((lines, status)) = self.early_lines() else {
             return;
         };
+        // The table first: whoever reads the log's last line finds the table printed.
+        self.print_table(status);
         let log = self.eval.log.clone();
         match tokio::task::spawn_blocking(move || log.append_all(&lines)).await {
             Ok(Ok(())) => {}
             Ok(Err(e)) => error!(cause = %e, "results log"),
             Err(e) => error!(cause = %e, "the results log writer failed"),
         }
-        self.print_table(status);
     }
 
     /// The connection ended early: the episode in flight as aborted, every later one as
@@ -491,7 +499,23 @@ impl Drop for AgentRun {
 }
 
 /// The action as numbers; length and range are the environment's checks.
-fn to_action(values: &[Value]) -> Result<Vec<f64>, ProtoError> {
+/// A base64 action is binary64 (an evaluation session has no `make`).
+fn to_action(action: &ActionData) -> Result<Vec<f64>, ProtoError> {
+    let values = match action {
+        ActionData::Array(values) => values,
+        ActionData::Base64(text) => {
+            let values = Encoding::F64
+                .unpack_any(text)
+                .map_err(|e| ProtoError::bad_action(format!("action {e}")))?;
+            return match values.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(ProtoError::bad_action(format!(
+                    "action[{i}] is {}, expected a finite number in [0, 1]",
+                    values[i]
+                ))),
+                None => Ok(values),
+            };
+        }
+    };
     values
         .iter()
         .enumerate()
