@@ -95,13 +95,14 @@ impl Connection {
     /// branch decides). For noticing, while a request runs, that its client has gone.
     ///
     /// Cancel safe, like [`Connection::read_line`].
-    pub async fn closed(&mut self) {
+    pub async fn closed(&mut self) -> Closed {
         loop {
             if self.buffer.len() > self.max_line.saturating_add(1) {
                 return std::future::pending().await;
             }
             match self.stream.get_mut().read_buf(&mut self.buffer).await {
-                Ok(0) | Err(_) => return,
+                Ok(0) => return Closed::EndOfFile,
+                Err(_) => return Closed::Failed,
                 Ok(_) => {}
             }
         }
@@ -175,4 +176,14 @@ impl Connection {
 /// Position of the first `byte` in `haystack`.
 fn memchr(byte: u8, haystack: &[u8]) -> Option<usize> {
     haystack.iter().position(|&b| b == byte)
+}
+
+/// How [`Connection::closed`] saw the connection end.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Closed {
+    /// The peer sent end of file: it closed the socket, or only shut down its sending side
+    /// (a half-close), which TCP does not let the server tell apart.
+    EndOfFile,
+    /// The connection failed (a reset): the peer is gone.
+    Failed,
 }

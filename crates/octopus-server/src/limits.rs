@@ -133,9 +133,11 @@ pub fn default_sim_threads() -> usize {
 /// read: these lines are a courtesy and must never hold up the server.
 pub const UNSOLICITED_WRITE_TIMEOUT: Duration = Duration::from_secs(1);
 
-/// Longest pause between accept retries after accept errors (doubling from
-/// one second, as in mini-redis); after that the listener gives up.
-pub const MAX_ACCEPT_BACKOFF: Duration = Duration::from_secs(64);
+/// How long a request may still run after its client sent end of file. TCP does not tell
+/// a client that left from one that only shut down its sending side and still reads
+/// (`printf '...' | nc -N`, `socket.shutdown(SHUT_WR)`), so the server finishes what such a
+/// client sent if it takes no longer than this, and otherwise cancels it and frees the slot.
+pub const HALF_CLOSE_GRACE: Duration = Duration::from_millis(500);
 
 /// Environment variable that `octopus serve` reads the access token from when
 /// `--token` is not given.

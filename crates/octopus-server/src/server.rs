@@ -7,12 +7,12 @@
 //! a moment), whatever clients do.
 
 use crate::command::{Command, Context};
-use crate::connection::{Connection, FrameError};
+use crate::connection::{Closed, Connection, FrameError};
 use crate::error::{Error, ErrorCode, ProtoError};
 use crate::escape::Escaped;
 use crate::evaluate::AgentRun;
 use crate::limits::{
-    Config, MAX_LINE_BYTES, PARSE_INLINE_MAX_BYTES, PREAUTH_MAX_LINE_BYTES,
+    Config, HALF_CLOSE_GRACE, MAX_LINE_BYTES, PARSE_INLINE_MAX_BYTES, PREAUTH_MAX_LINE_BYTES,
     UNSOLICITED_WRITE_TIMEOUT,
 };
 use crate::preauth::{PreAuthPool, Ticket};
@@ -613,9 +613,19 @@ impl Handler {
             sim,
         };
         let work = execute(id, command, &ctx, &mut self.eval);
+        let connection = &mut self.connection;
+        let gone = async move {
+            // End of file may be a half-close from a client that still reads: it keeps
+            // `HALF_CLOSE_GRACE` for the request to finish; a reset is a client gone.
+            if connection.closed().await == Closed::EndOfFile {
+                time::sleep(HALF_CLOSE_GRACE).await;
+            }
+        };
         tokio::select! {
+            // Work that is already done wins over an end of file that came with it.
+            biased;
             done = work => Some(done),
-            () = self.connection.closed() => None,
+            () = gone => None,
         }
     }
 
