@@ -16,13 +16,39 @@ use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
 use tracing_subscriber::EnvFilter;
 
-// NOTE: mimalloc returns freed memory to the system promptly; with glibc's allocator a
-// server that had served a big batch stayed at its peak resident size after the session
-// closed (the memory budget counts what sessions hold, so the process should too).
+// NOTE: with glibc's allocator a server that had served a big batch stayed at its peak
+// resident size after the session closed; the memory budget counts what sessions hold, so
+// the process should give back what they gave back. mimalloc does, once told to purge at
+// once (`return_freed_memory`).
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// mimalloc's option numbers (`enum mi_option_e` of its mimalloc.h, the same in v2 and v3;
+/// the Rust bindings name only some of them).
+const MI_OPTION_ARENA_EAGER_COMMIT: std::ffi::c_int = 4;
+const MI_OPTION_PURGE_DELAY: std::ffi::c_int = 15;
+
+/// Makes mimalloc return freed pages to the system at once and commit its arenas on demand.
+/// By default it purges freed pages a second later, but only when the thread that owns them
+/// allocates again, so an idle server kept 220 MiB of four closed `arm-1000` batches; with
+/// these settings it kept 12 MiB (tests/test_governance.py). The hot path allocates nothing
+/// per step, so the extra system calls happen only when sessions come and go.
+#[allow(unsafe_code)] // the one FFI call of the binary: mimalloc's option setter
+fn return_freed_memory() {
+    // SAFETY: plain setters of mimalloc's option table, called once before any other thread
+    // exists. The current value is checked first, so that a mimalloc whose numbering differs
+    // is left alone instead of having some other option changed.
+    unsafe {
+        let delay = libmimalloc_sys::mi_option_get(MI_OPTION_PURGE_DELAY);
+        if delay == 10 || delay == 1000 {
+            libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 0);
+            libmimalloc_sys::mi_option_set(MI_OPTION_ARENA_EAGER_COMMIT, 0);
+        }
+    }
+}
+
 fn main() -> ExitCode {
+    return_freed_memory();
     let cli = Cli::parse();
     match cli.command {
         Command::Scenes => {
