@@ -42,6 +42,11 @@ struct Fixture {
 /// A suite of two small randomised scenes, `episodes` each, 3 actions per
 /// episode, and the given think-time limit.
 async fn start(episodes: u32, think_ms: u64) -> Fixture {
+    start_logging_to(episodes, think_ms, None).await
+}
+
+/// As [`start`], with the results log at `log` instead of a fresh file.
+async fn start_logging_to(episodes: u32, think_ms: u64, log: Option<PathBuf>) -> Fixture {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("suite.toml");
     std::fs::write(
@@ -55,7 +60,7 @@ async fn start(episodes: u32, think_ms: u64) -> Fixture {
     )
     .unwrap();
     let suite = Suite::load(&path).unwrap();
-    let log = dir.path().join("results.jsonl");
+    let log = log.unwrap_or_else(|| dir.path().join("results.jsonl"));
     let out = Sink::default();
     let eval = Evaluation::new(
         suite.clone(),
@@ -322,6 +327,36 @@ async fn a_disconnect_aborts_the_episode_and_records_the_rest() {
     assert_eq!(s.score.scenes[0].aborted, 2);
     let table = String::from_utf8(f.out.0.lock().unwrap().clone()).unwrap();
     assert!(table.contains("incomplete"), "{table}");
+}
+
+#[tokio::test]
+async fn a_results_log_that_cannot_be_written_closes_the_session() {
+    // Every write to /dev/full fails with ENOSPC.
+    if !Path::new("/dev/full").exists() {
+        eprintln!("skipped: no /dev/full");
+        return;
+    }
+    let f = start_logging_to(2, 10_000, Some(PathBuf::from("/dev/full"))).await;
+    let mut c = f.server.connect().await;
+    let r = c.request(hello("unlucky")).await;
+    let n = action_size(&ok_data(&r, "hello")["evaluation"]["started"]);
+    // The first episode ends at its third action, and its line cannot be written.
+    ok_data(&c.request(action(n)).await, "step");
+    ok_data(&c.request(action(n)).await, "step");
+    let r = c.request(action(n)).await;
+    let msg = err_code(&r, "internal");
+    assert!(msg.contains("results log"), "{msg}");
+    assert!(c.recv_line().await.is_none(), "the session is closed");
+    // The run is reported incomplete, never done.
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    loop {
+        let table = String::from_utf8(f.out.0.lock().unwrap().clone()).unwrap();
+        if table.contains("incomplete") {
+            break;
+        }
+        assert!(std::time::Instant::now() < deadline, "no table: {table:?}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
 }
 
 #[tokio::test]
