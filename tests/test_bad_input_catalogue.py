@@ -435,7 +435,7 @@ def test_crlf_is_one_line_ending(raw: RawConn) -> None:
 
 
 def test_a_client_that_never_reads_is_dropped(start_server) -> None:
-    srv = start_server("--idle-timeout", "2", "--log-level", "warn")
+    srv = start_server("--write-timeout", "2", "--log-level", "warn")
     bystander = Bystander(srv)
     hog = socket.create_connection(srv.address, timeout=10)
     hog.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
@@ -446,9 +446,10 @@ def test_a_client_that_never_reads_is_dropped(start_server) -> None:
     sent, t0 = 0, time.monotonic()
     closed = False
     # Pipeline requests and never read: the server's writes block, it stops reading, our
-    # sends block, and after the write timeout (the idle timeout, 2 s) the server drops us.
+    # sends block, and after the write timeout (2 s) the server drops us. The deadline is
+    # only for a hang: a loaded machine may take far longer than 2 s to get there.
     with bystander.kept_alive():
-        while time.monotonic() - t0 < 30:
+        while time.monotonic() - t0 < 120:
             try:
                 sent += hog.send(observe * 256)
             except socket.timeout:
