@@ -22,6 +22,14 @@ Modes:
                must stay within ``--slow-rss-mib`` of its start, the client must be dropped by
                the write timeout (the server's ``--idle-timeout``), and clients stepping
                meanwhile must see no error.
+  hostile      ``--honest`` clients (default 2) step the ``food`` scene alone for ``--duration``
+               seconds, then again while ``--hostile`` clients (default 8, scripts/hostile.py:
+               the largest batches and steps the limits admit, clients that leave mid-step,
+               that never read, that ask for too much memory, that reset in a loop) run in a
+               process of their own. Reports the honest step latency p99 alone and under
+               attack and their ratio (fails over ``--max-ratio``, default 3), the server's
+               RSS peak against its ``--max-memory`` (fails over it), and checks every honest
+               episode's recording (one line per step, none lost).
   ci           busy, then slow-reader, then steps with 50 clients for 15 s: about 30 s.
 
 Examples:
@@ -29,6 +37,7 @@ Examples:
   scripts/load.py --mode steps --clients 500 --duration 60
   scripts/load.py --mode soak
   scripts/load.py --mode ci --bin target/debug/octopus
+  scripts/load.py --mode hostile --duration 30
 """
 
 from __future__ import annotations
@@ -269,7 +278,7 @@ async def run_busy(binary: str, limit: int, extra: int) -> bool:
 
 
 async def run_slow_reader(binary: str, duration: float, write_timeout: int, rss_mib: float) -> bool:
-    srv = Server(binary, "--idle-timeout", str(write_timeout), "--max-connections", "16")
+    srv = Server(binary, "--write-timeout", str(write_timeout), "--max-connections", "16")
     try:
         start_rss, _ = srv.status()
         stats = Stats()
@@ -321,9 +330,112 @@ async def run_slow_reader(binary: str, duration: float, write_timeout: int, rss_
         srv.stop()
 
 
+async def honest_stepper(i: int, srv: Server, stop_at: List[float], stats: Stats, episodes: List[Tuple[str, int]]) -> None:
+    """make ``food``, reset every 100 steps; latencies of every step, every recording and its steps."""
+    conn: Optional[Conn] = None
+    try:
+        conn = await Conn.open(srv.host, srv.port)
+        spec = (await conn.ok({"type": "make", "data": {"scene": "food"}}))["spec"]
+        n = spec["action_space"]["shape"][0]
+        k = 0
+        while time.monotonic() < stop_at[0]:
+            reset = await conn.ok({"type": "reset", "data": {"seed": 1000 * i + k}})
+            if "recording" not in reset:
+                stats.errors.append(f"honest {i}: reset not recorded: {reset.get('recording_error')}")
+            episode = [reset.get("recording", ""), 0]
+            for j in range(100):
+                if time.monotonic() >= stop_at[0]:
+                    break
+                a = [((i + k + j + m) % 11) / 10 for m in range(n)]
+                t0 = time.perf_counter()
+                data = await conn.ok({"type": "step", "data": {"action": a}})
+                stats.latencies.append(time.perf_counter() - t0)
+                stats.steps += 1
+                episode[1] += 1
+                if "recording_error" in data:
+                    stats.errors.append(f"honest {i}: {data['recording_error']}")
+                if data["terminated"] or data["truncated"]:
+                    break
+            episodes.append((episode[0], episode[1]))
+            k += 1
+    except Exception as e:  # noqa: BLE001 - every failure is counted and reported
+        stats.errors.append(f"honest {i}: {type(e).__name__}: {e}")
+    finally:
+        if conn:
+            conn.close()
+
+
+async def honest_phase(srv: Server, clients: int, duration: float, episodes: List[Tuple[str, int]]) -> Tuple[Stats, float]:
+    """Honest clients for ``duration`` s; their stats and the server's RSS peak (MiB)."""
+    stats = Stats()
+    stop_at = [time.monotonic() + duration]
+    tasks = [asyncio.create_task(honest_stepper(i, srv, stop_at, stats, episodes)) for i in range(clients)]
+    peak = 0.0
+    while not all(t.done() for t in tasks):
+        peak = max(peak, srv.status()[0])
+        await asyncio.sleep(0.2)
+    await asyncio.gather(*tasks)
+    return stats, peak
+
+
+async def run_hostile(binary: str, honest: int, hostile: int, duration: float, max_memory_mib: int, max_ratio: float) -> bool:
+    import multiprocessing
+    import tempfile
+
+    import hostile as hostile_clients  # scripts/hostile.py, beside this script
+
+    record_dir = tempfile.mkdtemp(prefix="octopus-hostile-")
+    srv = Server(
+        binary, "--max-memory", f"{max_memory_mib}MiB", "--record-dir", record_dir,
+        "--write-timeout", "5", "--max-connections", str(honest + hostile + 16),
+    )
+    episodes: List[Tuple[str, int]] = []
+    try:
+        alone, peak_alone = await honest_phase(srv, honest, duration, episodes)
+        ctx = multiprocessing.get_context("spawn")
+        ready, out = ctx.Event(), ctx.Queue()
+        # The hostile clients run through the honest phase and a margin either side.
+        proc = ctx.Process(target=hostile_clients.run, args=(srv.host, srv.port, hostile, duration + 30, ready, out))
+        proc.start()
+        ready.wait(60)
+        attacked, peak_attacked = await honest_phase(srv, honest, duration, episodes)
+        counts = out.get(timeout=120)
+        proc.join(30)
+    finally:
+        code = srv.stop()
+    # Every honest episode is on disk, one line per step plus the header and the reset.
+    lost = []
+    for name, steps in episodes:
+        path = Path(record_dir) / name
+        lines = sum(1 for _ in open(path)) if name and path.is_file() else -1
+        if lines != steps + 2:
+            lost.append(f"{name or '(not recorded)'}: {lines} lines, expected {steps + 2}")
+    p99a = percentile(alone.latencies, 99)
+    p99h = percentile(attacked.latencies, 99)
+    ratio = p99h / p99a if p99a > 0 else float("inf")
+    peak = max(peak_alone, peak_attacked)
+    print(f"hostile: {honest} honest clients (food), {hostile} hostile clients, {duration:.0f} s per phase, "
+          f"--max-memory {max_memory_mib} MiB")
+    for name, st in (("alone", alone), ("under attack", attacked)):
+        lat = st.latencies
+        print(f"  honest {name}: {st.steps} steps; latency ms p50 %.2f p90 %.2f p99 %.2f max %.2f; errors {len(st.errors)}"
+              % tuple(1000 * x for x in (percentile(lat, 50), percentile(lat, 90), percentile(lat, 99), max(lat, default=float("nan")))))
+    print(f"  p99 ratio (under attack / alone): {ratio:.2f} (limit {max_ratio})")
+    print(f"  server RSS peak MiB: alone {peak_alone:.1f}, under attack {peak_attacked:.1f} (budget {max_memory_mib})")
+    print(f"  honest episodes recorded: {len(episodes)}, lost or short: {len(lost)}; server exit status {code}")
+    print("  hostile requests:", ", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+    for e in (alone.errors + attacked.errors)[:10]:
+        print("  error:", e)
+    for e in lost[:10]:
+        print("  lost:", e)
+    good = (not alone.errors and not attacked.errors and ratio <= max_ratio and peak <= max_memory_mib
+            and not lost and attacked.steps > 0 and code == 0)
+    return good
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--mode", choices=["steps", "soak", "busy", "slow-reader", "ci"], default="steps")
+    p.add_argument("--mode", choices=["steps", "soak", "busy", "slow-reader", "hostile", "ci"], default="steps")
     p.add_argument("--bin", default=os.environ.get("OCTOPUS_BIN", str(REPO / "target" / "release" / "octopus")))
     p.add_argument("--clients", type=int, default=None, help="stepping clients (steps: 100, soak: 50)")
     p.add_argument("--duration", type=float, default=None, help="seconds of stepping (steps: 30, soak: 600)")
@@ -332,8 +444,12 @@ def main() -> int:
     p.add_argument("--rss-slack-mib", type=float, default=8.0, help="allowed RSS growth on top, MiB (default 8)")
     p.add_argument("--limit", type=int, default=8, help="busy: the connection limit")
     p.add_argument("--extra", type=int, default=5, help="busy: connections over the limit")
-    p.add_argument("--write-timeout", type=int, default=3, help="slow-reader: the server's --idle-timeout")
+    p.add_argument("--write-timeout", type=int, default=3, help="slow-reader: the server's --write-timeout")
     p.add_argument("--slow-rss-mib", type=float, default=32.0, help="slow-reader: allowed RSS growth, MiB")
+    p.add_argument("--honest", type=int, default=2, help="hostile: honest clients")
+    p.add_argument("--hostile", type=int, default=8, help="hostile: hostile clients")
+    p.add_argument("--max-memory-mib", type=int, default=1024, help="hostile: the server's --max-memory, MiB")
+    p.add_argument("--max-ratio", type=float, default=3.0, help="hostile: allowed honest p99 ratio")
     a = p.parse_args()
     if not (os.path.isfile(a.bin) and os.access(a.bin, os.X_OK)):
         print(f"no server binary at {a.bin}: build it (cargo build --release -p octopus-cli) or pass --bin", file=sys.stderr)
@@ -348,6 +464,8 @@ def main() -> int:
             return await run_busy(a.bin, a.limit, a.extra)
         if a.mode == "slow-reader":
             return await run_slow_reader(a.bin, a.duration or 15, a.write_timeout, a.slow_rss_mib)
+        if a.mode == "hostile":
+            return await run_hostile(a.bin, a.honest, a.hostile, a.duration or 30, a.max_memory_mib, a.max_ratio)
         results = [
             await run_busy(a.bin, a.limit, a.extra),
             await run_slow_reader(a.bin, a.duration or 10, a.write_timeout, a.slow_rss_mib),
