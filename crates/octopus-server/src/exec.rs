@@ -208,6 +208,9 @@ impl Ord for Queued {
 #[derive(Default)]
 struct State {
     free_slots: usize,
+    /// Inline slices a session that is behind may still run while every CPU slot is busy
+    /// (see [`Executor::try_inline`]).
+    free_behind: usize,
     ready: BinaryHeap<Reverse<Queued>>,
     /// The largest key dispatched so far: the queue's "now" in CPU time.
     virtual_now: u64,
@@ -247,14 +250,23 @@ impl std::fmt::Debug for Executor {
 }
 
 /// Returns the CPU slot taken for inline work (and wakes a worker if work is waiting).
-struct SlotGuard<'a>(&'a Shared);
+/// An inline slice's hold on a CPU slot (`behind: false`) or on the allowance of sessions
+/// that are behind (`behind: true`); given back on drop.
+struct SlotGuard<'a> {
+    shared: &'a Shared,
+    behind: bool,
+}
 
 impl Drop for SlotGuard<'_> {
     fn drop(&mut self) {
-        let mut state = self.0.lock();
-        state.free_slots += 1;
-        if !state.ready.is_empty() {
-            self.0.wake.notify_one();
+        let mut state = self.shared.lock();
+        if self.behind {
+            state.free_behind += 1;
+        } else {
+            state.free_slots += 1;
+            if !state.ready.is_empty() {
+                self.shared.wake.notify_one();
+            }
         }
     }
 }
@@ -275,6 +287,7 @@ impl Executor {
         let shared = Arc::new(Shared {
             state: Mutex::new(State {
                 free_slots: threads,
+                free_behind: threads,
                 ..State::default()
             }),
             wake: Condvar::new(),
@@ -363,19 +376,47 @@ impl Executor {
     /// queue, and returns its key.
     fn place(&self, clock: &SessionClock) -> u64 {
         let now = self.shared.lock().virtual_now;
-        clock.place(now.saturating_sub(SLEEPER_CREDIT.as_nanos() as u64))
+        // NOTE: a session's first work enters at the queue's now, without the credit. The
+        // credit is for sessions that were served and went idle; a client that reconnects
+        // for every request (to leave mid-step, say) would otherwise get it each time and
+        // keep its heavy first units ahead of the clients that stay.
+        let floor = if clock.used_ns() == 0 {
+            now
+        } else {
+            now.saturating_sub(SLEEPER_CREDIT.as_nanos() as u64)
+        };
+        clock.place(floor)
     }
 
+    /// A slot for a first slice on the caller's thread, if this session is first in line.
+    ///
+    /// With every CPU slot busy, a session that is *behind* (it has used less than the work
+    /// now running, which is what a client that steps now and then is) may still run its
+    /// first slice here, up to one such slice per CPU slot at a time. Least attained service
+    /// would pick it next anyway; running it at once saves the wait for a running slice to
+    /// end and two thread hand-offs, which under load were most of a light step's latency.
+    /// The cost is bounded: the machine briefly runs up to twice `--sim-threads` slices,
+    /// each at most about [`SLICE`] of work whose units are at most [`INLINE_UNIT`].
     fn try_inline(&self, key: u64) -> Option<SlotGuard<'_>> {
         let mut state = self.shared.lock();
         let first_in_line = state.ready.peek().is_none_or(|Reverse(q)| q.key >= key);
-        if state.free_slots > 0 && first_in_line && !state.stopping {
-            state.free_slots -= 1;
-            state.virtual_now = state.virtual_now.max(key);
-            Some(SlotGuard(&self.shared))
-        } else {
-            None
+        if !first_in_line || state.stopping {
+            return None;
         }
+        let behind = if state.free_slots > 0 {
+            state.free_slots -= 1;
+            false
+        } else if key < state.virtual_now && state.free_behind > 0 {
+            state.free_behind -= 1;
+            true
+        } else {
+            return None;
+        };
+        state.virtual_now = state.virtual_now.max(key);
+        Some(SlotGuard {
+            shared: &self.shared,
+            behind,
+        })
     }
 
     fn enqueue(&self, clock: Arc<SessionClock>, cancelled: Arc<AtomicBool>, task: Box<dyn Task>) {
@@ -545,6 +586,84 @@ mod tests {
         assert_eq!(exec.run(&small, work).await, Ok(1));
         assert_eq!(big.await.unwrap(), Ok(0));
         assert_eq!(*log.lock().unwrap(), vec![1, 0]);
+        exec.stop();
+    }
+
+    /// Work done in one short slice that says which thread ran it.
+    struct WhereAmI;
+
+    impl Work for WhereAmI {
+        type Output = String;
+        fn slice(&mut self, _until: Instant) -> Option<String> {
+            Some(std::thread::current().name().unwrap_or("").to_string())
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_session_that_is_behind_runs_its_first_slice_while_every_slot_is_busy() {
+        let exec = Executor::start(1).unwrap();
+        let log = Arc::new(Mutex::new(Vec::new()));
+        // A light session that was served once and went idle.
+        let light = SessionClock::new();
+        let spin = Spin {
+            units: 2,
+            done: 0,
+            tag: 9,
+            log: Arc::default(),
+        };
+        assert_eq!(exec.run(&light, spin).await, Ok(9));
+        let hog = SessionClock::new();
+        let big = {
+            let (exec, hog, log) = (exec.clone(), hog.clone(), log.clone());
+            tokio::spawn(async move {
+                let work = Spin {
+                    units: 4000,
+                    done: 0,
+                    tag: 0,
+                    log,
+                };
+                exec.run(&hog, work).await
+            })
+        };
+        while hog.used_ns() < 20_000_000 {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        // The only CPU slot is the hog's, yet the light session's slice runs on this task,
+        // not on the worker after the hog's slice.
+        let thread = exec.run(&light, WhereAmI).await.unwrap();
+        assert!(!thread.starts_with("octopus-sim"), "ran on {thread}");
+        assert!(log.lock().unwrap().is_empty(), "the hog was still running");
+        // The hog finishes as usual.
+        assert_eq!(big.await.unwrap(), Ok(0));
+        exec.stop();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_new_session_gets_no_sleeper_credit() {
+        let exec = Executor::start(1).unwrap();
+        let old = SessionClock::new();
+        let spin = |tag| Spin {
+            units: 2,
+            done: 0,
+            tag,
+            log: Arc::default(),
+        };
+        exec.run(&old, spin(1)).await.unwrap();
+        let hog = SessionClock::new();
+        let hog_spin = Spin {
+            units: 400,
+            done: 0,
+            tag: 2,
+            log: Arc::default(),
+        };
+        exec.run(&hog, hog_spin).await.unwrap();
+        // After the hog, the queue's now is far ahead: a session that was served before
+        // re-enters SLEEPER_CREDIT behind it, a new one at it.
+        let credit = SLEEPER_CREDIT.as_nanos() as u64;
+        let now = exec.shared.lock().virtual_now;
+        assert!(now > 2 * credit, "the hog moved the queue's now ({now} ns)");
+        assert_eq!(exec.place(&old), now - credit);
+        assert_eq!(exec.place(&SessionClock::new()), now);
         exec.stop();
     }
 

@@ -51,13 +51,6 @@ pub const MAX_STEPS_PER_ACTION: u32 = 100_000;
 /// refused before it can exhaust the parser's stack.
 pub const MAX_JSON_DEPTH: usize = 128;
 
-/// Stack size of each session's simulation thread. Explicit rather than
-/// std's default (2 MiB, or `RUST_MIN_STACK`), so the address space that
-/// `max_connections` sessions reserve is known: 500 sessions reserve 1 GiB of
-/// virtual memory, of which only the touched pages (tens of KiB each) are
-/// resident. The simulation does not recurse, so this is ample.
-pub const SIM_THREAD_STACK_BYTES: usize = 2 * 1024 * 1024;
-
 /// Default CPU time one request may use, in seconds, summed over the threads that work on it
 /// (`--max-step-seconds`). A request estimated to need more is refused up front with
 /// `over_budget`; one that turns out to need more is cut off with `deadline_exceeded`.
