@@ -24,12 +24,16 @@ from __future__ import annotations
 import asyncio
 import base64
 import json
+import os
 import struct
 import time
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, Optional, Tuple
 
 MIB = 1024 * 1024
 KINDS = ["batch", "heavy", "leaver", "slow-reader", "hog", "recorder", "batch", "heavy"]
+if os.environ.get("HOSTILE_KINDS"):
+    # Only these kinds (comma-separated), to find which one costs the honest clients most.
+    KINDS = os.environ["HOSTILE_KINDS"].split(",")
 
 
 def line(obj: Any) -> bytes:
@@ -100,16 +104,29 @@ class Tally:
         self.counts[what] = self.counts.get(what, 0) + 1
 
 
-async def largest(peer: Peer, make: Dict[str, Any], field: str, start: int, tally: Tally) -> Optional[Dict[str, Any]]:
-    """``make`` with ``field`` halved from ``start`` until admitted; the reply's data."""
-    n = start
-    while n >= 1:
+_MAKE_LINES: Dict[Tuple[str, str, int], bytes] = {}
+
+
+def make_line(make: Dict[str, Any], field: str, n: int) -> bytes:
+    """The ``make`` request with ``field`` = ``n``, encoded once: a 1,000-compartment scene is
+    130 KB of JSON, and encoding it per request would make this process, not the server,
+    what the honest clients wait for on a small machine."""
+    key = (json.dumps(make, sort_keys=True), field, n)
+    if key not in _MAKE_LINES:
         data = dict(make)
         if field == "count":
             data["count"] = n
         else:
             data["scene"] = heavy_scene(1000, "rk4", n)
-        reply = await peer.obj({"type": "make", "data": data})
+        _MAKE_LINES[key] = line({"type": "make", "data": data})
+    return _MAKE_LINES[key]
+
+
+async def largest(peer: Peer, make: Dict[str, Any], field: str, start: int, tally: Tally) -> Optional[Dict[str, Any]]:
+    """``make`` with ``field`` halved from ``start`` until admitted; the reply's data."""
+    n = start
+    while n >= 1:
+        reply = json.loads(await peer.raw(make_line(make, field, n)))
         code = code_of(reply)
         if code is None:
             tally.add(f"made {field}={n}")
@@ -194,8 +211,9 @@ async def slow_reader(host: str, port: int, stop: float, tally: Tally) -> None:
 
 async def hog(host: str, port: int, stop: float, tally: Tally) -> None:
     peer = await Peer.open(host, port)
+    ros2 = line({"type": "make", "data": {"scene": heavy_scene(1000, "ros2", 1), "count": 256}})
     while time.monotonic() < stop:
-        reply = await peer.obj({"type": "make", "data": {"scene": heavy_scene(1000, "ros2", 1), "count": 256}})
+        reply = json.loads(await peer.raw(ros2))
         tally.add(f"ros2 batch {code_of(reply) or 'made'}")
         if await largest(peer, {"scene": "arm-1000"}, "count", 256, tally) is not None:
             await peer.raw(line({"type": "reset"}))

@@ -68,7 +68,8 @@ class Server(LocalServer):
     def __init__(self, binary: str, *flags: str) -> None:
         self.log_file = open(os.devnull, "wb") if os.environ.get("LOAD_QUIET_SERVER") else sys.stderr.buffer
         try:
-            super().__init__("--log-level", "error", *flags, binary=binary, stderr=self.log_file)
+            level = os.environ.get("LOAD_LOG_LEVEL", "error")
+            super().__init__("--log-level", level, *flags, binary=binary, stderr=self.log_file)
         except ServerStartError as exc:
             raise SystemExit(f"server did not start: {exc}") from exc
 
