@@ -35,10 +35,13 @@ fi
 .venv/bin/python -m pip install --quiet --upgrade pip
 # The client's install is pure Python (hatchling; no Rust build: the wheel with the server is
 # scripts/build_wheel.sh). `sb3` brings torch from PyPI, which on Linux means NVIDIA's CUDA
-# libraries too (about 3.5 GB to download, 5 GB installed, docs/LEARNING.md); pip's cache makes
-# later runs a copy. OCTOPUS_TEST_SB3=0 leaves it out, and the SB3 tests then skip.
+# libraries too (about 3.5 GB to download, 5 GB installed, 26 minutes on this 2-core machine,
+# docs/LEARNING.md): more than a whole test run may take. So the SB3 tests (check_env, the
+# VecEnv against a manual loop, a PPO smoke run) are opt-in: OCTOPUS_TEST_SB3=1 installs it
+# and runs them; without it they skip (the same-step autoreset they rely on is tested without
+# SB3 in tests/test_vector_env.py and crates/octopus-server/tests/batch.rs).
 extras="gym,video,test"
-if [ "${OCTOPUS_TEST_SB3:-1}" != 0 ]; then
+if [ "${OCTOPUS_TEST_SB3:-0}" != 0 ]; then
   extras="gym,sb3,video,test"
 fi
 .venv/bin/python -m pip install --quiet -e "clients/python[$extras]"
