@@ -14,6 +14,14 @@ pub enum SceneError {
         /// The known names, comma-separated.
         known: String,
     },
+    /// No scene of a [`SceneCatalogue`](crate::scene::SceneCatalogue) has this name.
+    #[error("unknown scene {name:?} (known: {known})")]
+    UnknownScene {
+        /// The requested name.
+        name: String,
+        /// The known names, comma-separated.
+        known: String,
+    },
     /// The text is not a scene in the named format.
     #[error("cannot parse {format} scene: {message}")]
     Parse {
@@ -63,6 +71,47 @@ impl SceneError {
             reason: reason.into(),
         }
     }
+}
+
+/// Why a scene file could not be registered in a
+/// [`SceneCatalogue`](crate::scene::SceneCatalogue). Each message starts with the file.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum CatalogueError {
+    /// The file's extension names no scene format.
+    #[error("{origin}: not a scene file: expected the extension .toml, .json or .xml")]
+    UnknownFormat {
+        /// The file.
+        origin: String,
+    },
+    /// The file does not hold a valid scene.
+    #[error("{origin}: {error}")]
+    File {
+        /// The file.
+        origin: String,
+        /// What is wrong with its scene (part of this message, so not a `source`).
+        error: SceneError,
+    },
+    /// The file's name cannot be a scene name.
+    #[error("{origin}: cannot be registered as scene {name:?}: {reason}")]
+    BadName {
+        /// The file.
+        origin: String,
+        /// The name it would have.
+        name: String,
+        /// What a name must be.
+        reason: String,
+    },
+    /// The name is taken.
+    #[error("{second}: scene name {name:?} is taken ({first}): rename the file")]
+    Duplicate {
+        /// The name.
+        name: String,
+        /// What has it (`built-in` or the first file).
+        first: String,
+        /// The file refused.
+        second: String,
+    },
 }
 
 /// Why an [`Env`](crate::Env) call was refused. The env is unchanged after any of these.

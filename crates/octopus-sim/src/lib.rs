@@ -10,7 +10,8 @@
 //! results reproduce). See `docs/MODEL.md` in the repository for every difference.
 //!
 //! # Layout
-//! - [`scene`]: the serde scene type, validation, TOML/JSON/2006-XML I/O, built-ins, generator.
+//! - [`scene`]: the serde scene type, validation, TOML/JSON/2006-XML I/O, built-ins, generator,
+//!   and the [`SceneCatalogue`] that resolves scene names (built-ins, `arm-N`, operator files).
 //! - [`forces`]: one file per force term, item by item (the reference); [`dynamics`]
 //!   assembles the terms a scene needs and evaluates them with kernels compiled from them
 //!   (struct-of-arrays, four compartments at a time, AVX2 where the processor has it, bit for
@@ -57,7 +58,7 @@ pub use env::{
     BoxSpace, EndReason, Env, EnvSpec, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo,
     StepOutcome,
 };
-pub use error::{EnvError, SceneError};
+pub use error::{CatalogueError, EnvError, SceneError};
 pub use laws::{BaseLaw, FrictionLaw, LawOverrides, Laws, MuscleLaw, PressureLaw, Variant};
-pub use scene::{ArmGenerator, Scene, BUILTIN_SCENES, DEFAULT_SCENE};
+pub use scene::{ArmGenerator, Scene, SceneCatalogue, SceneFormat, BUILTIN_SCENES, DEFAULT_SCENE};
 pub use task::TaskState;

@@ -18,7 +18,7 @@ pub const BUILTIN_SCENES: &[&str] = &["food", "target", "legacy-food", "legacy-t
 pub const DEFAULT_SCENE: &str = "food";
 
 /// Largest `N` accepted in a generated `arm-N` name.
-const MAX_GENERATED_COMPARTMENTS: usize = 100_000;
+pub const MAX_GENERATED_COMPARTMENTS: usize = 100_000;
 
 const FOOD_TOML: &str = include_str!("../../scenes/food.toml");
 const TARGET_TOML: &str = include_str!("../../scenes/target.toml");
@@ -45,12 +45,17 @@ fn generated(name: &str) -> Result<Scene, SceneError> {
         name: name.to_string(),
         known: format!("{}, arm-N (N compartments)", BUILTIN_SCENES.join(", ")),
     };
-    let n: usize = name
-        .strip_prefix("arm-")
-        .and_then(|n| n.parse().ok())
-        .ok_or_else(unknown)?;
+    let n = generated_size(name).ok_or_else(unknown)?;
     if n == 0 || n > MAX_GENERATED_COMPARTMENTS {
         return Err(unknown());
     }
     Ok(ArmGenerator::with_compartments(n).scene())
+}
+
+/// `N` of a name of the form `arm-N` (decimal digits only), saturating, or `None`.
+pub fn generated_size(name: &str) -> Option<usize> {
+    let digits = name
+        .strip_prefix("arm-")
+        .filter(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))?;
+    Some(digits.parse::<usize>().unwrap_or(usize::MAX))
 }

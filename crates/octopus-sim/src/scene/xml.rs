@@ -5,6 +5,11 @@
 //! bounding box (lower-left corner plus size) becomes a centre and semi-axes, and the `buoyancy`
 //! constant, which the 2006 program reads but never uses, is accepted and dropped. A missing
 //! `timeLimit` or `stepReward` defaults to 1000 and 0.
+//!
+//! Every error names the line, the element and the offending value (`line 12: <upper>
+//! attribute mass = "heavy" is not a number`); a value the scene validation refuses is named by
+//! its scene field and, where it has one, its XML element (`<nodePair> 4, <upper> attribute
+//! mass`).
 
 use quick_xml::events::Event;
 use quick_xml::Reader;
@@ -15,10 +20,29 @@ use crate::laws::{LawOverrides, Variant};
 
 use super::types::*;
 
+/// The 2006 names of the constants (`<constants>` children) and the scene's names for them.
+/// `buoyancy` is read by the 2006 program but never used, so it has no scene name.
+pub const XML_CONSTANT_NAMES: &[(&str, &str)] = &[
+    ("frictionTangential", "friction_tangential"),
+    ("frictionPerpendicular", "friction_perpendicular"),
+    ("pressure", "pressure"),
+    ("gravity", "gravity"),
+    ("surfaceLevel", "surface_level"),
+    ("muscleActive", "muscle_active"),
+    ("musclePassive", "muscle_passive"),
+    ("muscleNormalizedMinLength", "muscle_min_length"),
+    ("muscleDamping", "muscle_damping"),
+    ("repulsionConstant", "repulsion_constant"),
+    ("repulsionPower", "repulsion_power"),
+    ("repulsionThreshold", "repulsion_threshold"),
+];
+
 /// An XML element with its attributes, child elements and text.
 #[derive(Debug, Default)]
 struct Element {
     name: String,
+    /// Line of its start tag, from 1.
+    line: usize,
     attrs: Vec<(String, String)>,
     children: Vec<Element>,
     text: String,
@@ -36,8 +60,53 @@ impl Element {
         self.children
             .iter()
             .find(|c| c.name == name)
-            .ok_or_else(|| err(format!("<{}> has no <{name}> element", self.name)))
+            .ok_or_else(|| self.error(format!("<{}> has no <{name}> element", self.name)))
     }
+
+    /// An error at this element's line.
+    fn error(&self, message: impl std::fmt::Display) -> SceneError {
+        err(format!("line {}: {message}", self.line))
+    }
+
+    /// The attribute `attr` as a number.
+    fn number(&self, attr: &str) -> Result<f64, SceneError> {
+        let v = self.required(attr)?;
+        parse_number(v).ok_or_else(|| {
+            self.error(format!(
+                "<{}> attribute {attr} = {v:?} is not a number",
+                self.name
+            ))
+        })
+    }
+
+    /// The attribute `attr` as two numbers (`"x y"`), or `None` when it is absent.
+    fn duple(&self, attr: &str) -> Result<Option<[f64; 2]>, SceneError> {
+        let Some(v) = self.attr(attr) else {
+            return Ok(None);
+        };
+        match v.split_whitespace().collect::<Vec<_>>().as_slice() {
+            [x, y] => {
+                if let (Some(x), Some(y)) = (parse_number(x), parse_number(y)) {
+                    return Ok(Some([x, y]));
+                }
+            }
+            _ => {}
+        }
+        Err(self.error(format!(
+            "<{}> attribute {attr} = {v:?} is not two numbers",
+            self.name
+        )))
+    }
+
+    fn required(&self, attr: &str) -> Result<&str, SceneError> {
+        self.attr(attr)
+            .ok_or_else(|| self.error(format!("<{}> lacks the attribute {attr}", self.name)))
+    }
+}
+
+/// A number as `xsd:double` writes it, surrounding whitespace allowed.
+fn parse_number(s: &str) -> Option<f64> {
+    s.trim().parse::<f64>().ok()
 }
 
 fn err(message: impl Into<String>) -> SceneError {
@@ -50,15 +119,19 @@ fn err(message: impl Into<String>) -> SceneError {
 fn parse_tree(s: &str) -> Result<Element, SceneError> {
     let mut reader = Reader::from_str(s);
     let mut stack: Vec<Element> = vec![Element::default()];
+    let lines = LineIndex::new(s);
     loop {
-        let pos = reader.buffer_position();
+        let pos = reader.buffer_position() as usize;
         let event = reader
             .read_event()
-            .map_err(|e| err(format!("at byte {pos}: {e}")))?;
+            .map_err(|e| err(format!("line {}: {e}", lines.line(pos))))?;
+        // The event's first byte, past any whitespace before its tag.
+        let at = pos + s.get(pos..).map_or(0, |r| r.len() - r.trim_start().len());
+        let line = lines.line(at);
         match event {
-            Event::Start(e) => stack.push(element(&e)?),
+            Event::Start(e) => stack.push(element(&e, line)?),
             Event::Empty(e) => {
-                let el = element(&e)?;
+                let el = element(&e, line)?;
                 stack.last_mut().expect("root").children.push(el);
             }
             Event::End(_) => {
@@ -86,65 +159,65 @@ fn parse_tree(s: &str) -> Result<Element, SceneError> {
         .ok_or_else(|| err("expected exactly one root element"))
 }
 
-fn element(e: &quick_xml::events::BytesStart<'_>) -> Result<Element, SceneError> {
+fn element(e: &quick_xml::events::BytesStart<'_>, line: usize) -> Result<Element, SceneError> {
     let name = String::from_utf8_lossy(e.name().as_ref()).into_owned();
+    let at = |e: &dyn std::fmt::Display| err(format!("line {line}: <{name}>: {e}"));
     let mut attrs = Vec::new();
     for a in e.attributes() {
-        let a = a.map_err(|e| err(e.to_string()))?;
+        let a = a.map_err(|e| at(&e))?;
         let key = String::from_utf8_lossy(a.key.as_ref()).into_owned();
-        let value = a
-            .unescape_value()
-            .map_err(|e| err(e.to_string()))?
-            .into_owned();
+        let value = a.unescape_value().map_err(|e| at(&e))?.into_owned();
         attrs.push((key, value));
     }
     Ok(Element {
         name,
+        line,
         attrs,
         ..Default::default()
     })
 }
 
-fn number(what: &str, s: &str) -> Result<f64, SceneError> {
-    s.trim()
-        .parse::<f64>()
-        .map_err(|_| err(format!("{what}: {s:?} is not a number")))
+/// Line numbers of byte offsets.
+struct LineIndex {
+    /// Byte offset of every line start after the first.
+    starts: Vec<usize>,
 }
 
-fn duple(what: &str, s: &str) -> Result<[f64; 2], SceneError> {
-    let parts: Vec<&str> = s.split_whitespace().collect();
-    match parts.as_slice() {
-        [x, y] => Ok([number(what, x)?, number(what, y)?]),
-        _ => Err(err(format!("{what}: {s:?} is not two numbers"))),
+impl LineIndex {
+    fn new(s: &str) -> LineIndex {
+        LineIndex {
+            starts: s.match_indices('\n').map(|(i, _)| i + 1).collect(),
+        }
     }
-}
 
-fn required<'a>(el: &'a Element, attr: &str) -> Result<&'a str, SceneError> {
-    el.attr(attr)
-        .ok_or_else(|| err(format!("<{}> lacks the attribute {attr}", el.name)))
+    /// The line (from 1) holding byte `pos`.
+    fn line(&self, pos: usize) -> usize {
+        self.starts.partition_point(|&start| start <= pos) + 1
+    }
 }
 
 fn constants(el: &Element) -> Result<Constants, SceneError> {
     let mut c = Constants::default();
     for child in &el.children {
-        let name = match child.name.as_str() {
-            "frictionTangential" => "friction_tangential",
-            "frictionPerpendicular" => "friction_perpendicular",
-            "pressure" => "pressure",
-            "gravity" => "gravity",
-            "surfaceLevel" => "surface_level",
-            "muscleActive" => "muscle_active",
-            "musclePassive" => "muscle_passive",
-            "muscleNormalizedMinLength" => "muscle_min_length",
-            "muscleDamping" => "muscle_damping",
-            "repulsionConstant" => "repulsion_constant",
-            "repulsionPower" => "repulsion_power",
-            "repulsionThreshold" => "repulsion_threshold",
-            // NOTE: read but never used by the 2006 program; buoyancy uses the gravity constant.
-            "buoyancy" => continue,
-            other => return Err(err(format!("unknown constant <{other}>"))),
+        // NOTE: read but never used by the 2006 program; buoyancy uses the gravity constant.
+        if child.name == "buoyancy" {
+            continue;
+        }
+        let Some(&(_, name)) = XML_CONSTANT_NAMES.iter().find(|(x, _)| *x == child.name) else {
+            let known: Vec<&str> = XML_CONSTANT_NAMES.iter().map(|(x, _)| *x).collect();
+            return Err(child.error(format!(
+                "unknown constant <{}> (known: {}, buoyancy)",
+                child.name,
+                known.join(", ")
+            )));
         };
-        let value = number(&child.name, &child.text)?;
+        let value = parse_number(&child.text).ok_or_else(|| {
+            child.error(format!(
+                "<{}> = {:?} is not a number",
+                child.name,
+                child.text.trim()
+            ))
+        })?;
         *c.get_mut(name).expect("mapped names exist") = value;
     }
     Ok(c)
@@ -152,13 +225,11 @@ fn constants(el: &Element) -> Result<Constants, SceneError> {
 
 fn node(el: &Element) -> Result<Node, SceneError> {
     Ok(Node {
-        mass: number("mass", required(el, "mass")?)?,
-        position: duple("position", required(el, "position")?)?,
-        velocity: el
-            .attr("velocity")
-            .map(|v| duple("velocity", v))
-            .transpose()?
-            .unwrap_or([0.0, 0.0]),
+        mass: el.number("mass")?,
+        position: el
+            .duple("position")?
+            .ok_or_else(|| el.error(format!("<{}> lacks the attribute position", el.name)))?,
+        velocity: el.duple("velocity")?.unwrap_or([0.0, 0.0]),
     })
 }
 
@@ -166,7 +237,7 @@ fn arm(el: &Element) -> Result<Arm, SceneError> {
     let mut pairs = Vec::new();
     for p in &el.children {
         if p.name != "nodePair" {
-            return Err(err(format!("unexpected <{}> in <arm>", p.name)));
+            return Err(p.error(format!("unexpected <{}> in <arm>", p.name)));
         }
         pairs.push(NodePair {
             upper: node(p.child("upper")?)?,
@@ -178,33 +249,43 @@ fn arm(el: &Element) -> Result<Arm, SceneError> {
 
 fn limits(el: &Element) -> Result<(u64, f64), SceneError> {
     let time_limit = match el.attr("timeLimit") {
-        Some(t) => t
-            .trim()
-            .parse::<u64>()
-            .map_err(|_| err(format!("timeLimit: {t:?} is not a positive integer")))?,
+        Some(t) => t.trim().parse::<u64>().map_err(|_| {
+            el.error(format!(
+                "<{}> attribute timeLimit = {t:?} is not a positive integer",
+                el.name
+            ))
+        })?,
         None => 1000,
     };
-    let step_reward = el
-        .attr("stepReward")
-        .map(|r| number("stepReward", r))
-        .transpose()?
-        .unwrap_or(0.0);
+    let step_reward = match el.attr("stepReward") {
+        Some(_) => el.number("stepReward")?,
+        None => 0.0,
+    };
     Ok((time_limit, step_reward))
 }
 
 fn food_task(el: &Element) -> Result<TaskSpec, SceneError> {
     let (time_limit, step_reward) = limits(el)?;
     let m = el.child("mouth")?;
-    let get = |a: &str| number(a, required(m, a)?);
-    let (x, y, w, h) = (get("x")?, get("y")?, get("width")?, get("height")?);
+    let (x, y, w, h) = (
+        m.number("x")?,
+        m.number("y")?,
+        m.number("width")?,
+        m.number("height")?,
+    );
     let mut food = Vec::new();
-    for f in el.children.iter().filter(|c| c.name == "food") {
+    for f in &el.children {
+        match f.name.as_str() {
+            "food" => {}
+            "mouth" => continue,
+            other => return Err(f.error(format!("unexpected <{other}> in <foodTask>"))),
+        }
         let n = node(f)?;
         food.push(Food {
             mass: n.mass,
             position: n.position,
             velocity: n.velocity,
-            reward: number("reward", required(f, "reward")?)?,
+            reward: f.number("reward")?,
         });
     }
     Ok(TaskSpec::Food(FoodTask {
@@ -221,8 +302,10 @@ fn food_task(el: &Element) -> Result<TaskSpec, SceneError> {
 fn objective(el: &Element) -> Result<Objective, SceneError> {
     match el.name.as_str() {
         "target" => Ok(Objective::Target(Target {
-            position: duple("position", required(el, "position")?)?,
-            reward: number("reward", required(el, "reward")?)?,
+            position: el
+                .duple("position")?
+                .ok_or_else(|| el.error("<target> lacks the attribute position"))?,
+            reward: el.number("reward")?,
         })),
         "sequence" | "choice" => {
             let children = el
@@ -236,7 +319,9 @@ fn objective(el: &Element) -> Result<Objective, SceneError> {
                 Objective::Choice(children)
             })
         }
-        other => Err(err(format!("unexpected objective <{other}>"))),
+        other => Err(el.error(format!(
+            "unexpected objective <{other}>: expected <target>, <sequence> or <choice>"
+        ))),
     }
 }
 
@@ -244,7 +329,12 @@ fn target_task(el: &Element) -> Result<TaskSpec, SceneError> {
     let (time_limit, step_reward) = limits(el)?;
     let root = match el.children.as_slice() {
         [one] => one,
-        _ => return Err(err("<targetTask> must hold exactly one objective")),
+        _ => {
+            return Err(el.error(format!(
+                "<targetTask> must hold exactly one objective, it holds {}",
+                el.children.len()
+            )))
+        }
     };
     Ok(TaskSpec::Target(TargetTask {
         time_limit,
@@ -259,7 +349,7 @@ impl Scene {
     pub fn from_xml_str(s: &str) -> Result<Scene, SceneError> {
         let root = parse_tree(s)?;
         if root.name != "config" {
-            return Err(err(format!(
+            return Err(root.error(format!(
                 "root element is <{}>, expected <config>",
                 root.name
             )));
@@ -271,7 +361,7 @@ impl Scene {
                 "foodTask" => task = Some(food_task(child)?),
                 "targetTask" => task = Some(target_task(child)?),
                 "arm" => {}
-                other => return Err(err(format!("unexpected <{other}> in <environment>"))),
+                other => return Err(child.error(format!("unexpected <{other}> in <environment>"))),
             }
         }
         let scene = Scene {
@@ -282,10 +372,67 @@ impl Scene {
             constants: constants(root.child("constants")?)?,
             integrator: IntegratorSpec::default(),
             randomize: Randomization::default(),
-            task: task.ok_or_else(|| err("<environment> has no foodTask or targetTask"))?,
+            task: task
+                .ok_or_else(|| env.error("<environment> has no <foodTask> or <targetTask>"))?,
             arm: arm(env.child("arm")?)?,
         };
-        scene.validate()?;
+        scene.validate().map_err(in_xml_terms)?;
         Ok(scene)
+    }
+}
+
+/// Adds the XML element to a validation error's scene field, so that the author of a 2006
+/// file finds the value: `arm.pairs[3].upper.mass` is `<nodePair> 4, <upper> attribute mass`.
+fn in_xml_terms(e: SceneError) -> SceneError {
+    let SceneError::Invalid {
+        field,
+        value,
+        reason,
+    } = e
+    else {
+        return e;
+    };
+    let xml = xml_location(&field);
+    SceneError::Invalid {
+        field: match xml {
+            Some(xml) => format!("{field} ({xml})"),
+            None => field,
+        },
+        value,
+        reason,
+    }
+}
+
+/// The XML element and attribute of a scene field, where the 2006 format has one.
+fn xml_location(field: &str) -> Option<String> {
+    // `name[i]` → (name, Some(i)).
+    fn indexed(part: &str) -> (&str, Option<usize>) {
+        match part.split_once('[') {
+            Some((name, rest)) => (name, rest.trim_end_matches(']').parse().ok()),
+            None => (part, None),
+        }
+    }
+    let parts: Vec<&str> = field.split('.').collect();
+    match parts.as_slice() {
+        ["constants", name] => XML_CONSTANT_NAMES
+            .iter()
+            .find(|(_, ours)| ours == name)
+            .map(|(xml, _)| format!("<constants> <{xml}>")),
+        ["arm", pairs, side, attr] => {
+            let (_, j) = indexed(pairs);
+            let (attr, _) = indexed(attr);
+            Some(format!("<nodePair> {}, <{side}> attribute {attr}", j? + 1))
+        }
+        ["arm", pairs, ..] => indexed(pairs).1.map(|j| format!("<nodePair> {}", j + 1)),
+        ["task", "time_limit"] => Some("attribute timeLimit of the task".into()),
+        ["task", "step_reward"] => Some("attribute stepReward of the task".into()),
+        ["task", "mouth", ..] => Some("<mouth> (x, y, width, height)".into()),
+        ["task", "objective", ..] => Some("the objective of <targetTask>".into()),
+        ["task", food, attr] if food.starts_with("food[") => {
+            let (_, k) = indexed(food);
+            let (attr, _) = indexed(attr);
+            Some(format!("<food> {}, attribute {attr}", k? + 1))
+        }
+        _ => None,
     }
 }
