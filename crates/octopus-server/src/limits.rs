@@ -127,8 +127,14 @@ impl fmt::Debug for AccessToken {
 /// Server configuration; [`Default`] gives the documented defaults.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Config {
-    /// Built-in scene `make` uses when the request names none (default: `"food"`).
+    /// Scene `make` uses when the request names none, a name in [`scenes`](Self::scenes)
+    /// (default: `"food"`).
     pub default_scene: String,
+    /// The scenes `make` and the legacy port find by name: the built-ins, `arm-N` and the
+    /// operator's scene files (`octopus serve --scene FILE`, `--scenes DIR`). Clients only
+    /// ever name a scene; the files were read before the server started (default: the
+    /// built-ins and `arm-N`).
+    pub scenes: std::sync::Arc<octopus_sim::SceneCatalogue>,
     /// Maximum concurrent sessions (default: [`DEFAULT_MAX_CONNECTIONS`]).
     pub max_connections: usize,
     /// Idle timeout; `None` disables it (default: [`DEFAULT_IDLE_TIMEOUT_S`] s).
@@ -161,6 +167,7 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             default_scene: octopus_sim::DEFAULT_SCENE.to_string(),
+            scenes: std::sync::Arc::default(),
             max_connections: DEFAULT_MAX_CONNECTIONS,
             idle_timeout: Some(Duration::from_secs(DEFAULT_IDLE_TIMEOUT_S)),
             max_compartments: DEFAULT_MAX_COMPARTMENTS,
@@ -179,11 +186,10 @@ impl Config {
     /// Checks the configuration before the server starts, so that a typo in
     /// `--scene` fails at startup instead of on every `make`.
     pub fn validate(&self) -> Result<(), String> {
-        if let Err(e) = octopus_sim::Scene::builtin(&self.default_scene) {
+        if let Err(e) = self.scenes.get(&self.default_scene) {
             return Err(format!(
-                "default scene {:?} is not available: {e}; built-in scenes: {}",
-                self.default_scene,
-                octopus_sim::BUILTIN_SCENES.join(", ")
+                "default scene {:?} is not available: {e}",
+                self.default_scene
             ));
         }
         if let Some(dir) = &self.record_dir {

@@ -42,10 +42,7 @@ impl HelloRequest {
             version: SERVER_VERSION.to_string(),
             protocol: PROTOCOL_VERSION,
             session: ctx.session_id,
-            scenes: octopus_sim::BUILTIN_SCENES
-                .iter()
-                .map(|s| s.to_string())
-                .collect(),
+            scenes: config.scenes.names(),
             default_scene: config.default_scene.clone(),
             capabilities,
             limits: LimitsInfo {

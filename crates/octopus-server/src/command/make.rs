@@ -14,7 +14,8 @@ use crate::batch::Batch;
 use crate::error::{ErrorCode, ProtoError};
 use crate::limits::{Config, MAX_STEPS_PER_ACTION};
 use crate::protocol::{BatchSpecReply, MakeRequest, ReplyBody, SceneRef, SpecReply};
-use octopus_sim::{Env, Scene, BUILTIN_SCENES};
+use octopus_sim::scene::generated_size;
+use octopus_sim::{Env, Scene};
 use serde_json::Value;
 
 impl MakeRequest {
@@ -133,7 +134,7 @@ fn build_scene(
     config: &Config,
 ) -> Result<Scene, ProtoError> {
     let mut scene = match scene {
-        None => Scene::builtin(&config.default_scene).map_err(|e| {
+        None => config.scenes.get(&config.default_scene).map_err(|e| {
             ProtoError::internal(format!("the server's default scene is unusable: {e}"))
         })?,
         Some(SceneRef::Name(name)) => builtin(&name, config)?,
@@ -153,16 +154,16 @@ fn build_scene(
     Ok(scene)
 }
 
-/// Looks a name up among the built-in scenes only: no name ever reaches
-/// the file system, and path-like names are refused explicitly so the
-/// message says why. Besides the catalogue, the simulation generates
-/// `arm-N` (an arm of N compartments with a target task); N is checked
-/// against the limit before anything is built.
+/// Looks a name up in the server's scene catalogue only (the built-ins, the
+/// operator's scene files read at startup, and `arm-N`): no name ever
+/// reaches the file system, and path-like names are refused explicitly so
+/// the message says why. For `arm-N` (an arm of N compartments with a target
+/// task) N is checked against the limit before anything is built.
 fn builtin(name: &str, config: &Config) -> Result<Scene, ProtoError> {
     #[cfg(feature = "fault-injection")]
     crate::fault::in_simulation(name);
     crate::limits::check_name("the scene name", name)?;
-    let known = format!("{}, arm-N (N compartments)", BUILTIN_SCENES.join(", "));
+    let known = config.scenes.known();
     if name.contains(['/', '\\', '\0']) || name.contains("..") {
         return Err(ProtoError::new(
             ErrorCode::UnknownScene,
@@ -172,12 +173,8 @@ fn builtin(name: &str, config: &Config) -> Result<Scene, ProtoError> {
             ),
         ));
     }
-    let generated = name
-        .strip_prefix("arm-")
-        .filter(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
-    if let Some(digits) = generated {
-        // Saturate: a number too big for usize is certainly over the limit.
-        let n = digits.parse::<usize>().unwrap_or(usize::MAX);
+    // Saturated: a number too big for usize is certainly over the limit.
+    if let Some(n) = generated_size(name) {
         if n > config.max_compartments {
             return Err(ProtoError::new(
                 ErrorCode::TooLarge,
@@ -187,13 +184,16 @@ fn builtin(name: &str, config: &Config) -> Result<Scene, ProtoError> {
                 ),
             ));
         }
-    } else if !BUILTIN_SCENES.contains(&name) {
+    } else if !config.scenes.contains(name) {
         return Err(ProtoError::new(
             ErrorCode::UnknownScene,
             format!("unknown scene {name:?}: expected one of {known}"),
         ));
     }
-    Scene::builtin(name).map_err(|e| ProtoError::new(ErrorCode::UnknownScene, e.to_string()))
+    config
+        .scenes
+        .get(name)
+        .map_err(|e| ProtoError::new(ErrorCode::UnknownScene, e.to_string()))
 }
 
 /// Refuses scenes over the configured sizes before `Env::new` allocates
