@@ -115,6 +115,11 @@ impl Connection {
         self.stream.flush().await
     }
 
+    /// The socket, for per-connection TCP options (the legacy port's quick ACKs).
+    pub fn socket(&self) -> &TcpStream {
+        self.stream.get_ref()
+    }
+
     /// Closes the sending side so the peer sees end of stream after the last
     /// reply, rather than a reset.
     pub async fn shutdown(&mut self) -> io::Result<()> {

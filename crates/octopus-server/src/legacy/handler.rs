@@ -11,7 +11,7 @@
 //! ```
 
 use super::format::push_double;
-use super::parse::{parse_double, parse_int, NumberError};
+use super::parse::{parse_double_with, parse_int, NumberError};
 use super::reward_log::RewardLog;
 use super::LegacyConfig;
 use crate::connection::{Connection, FrameError};
@@ -19,7 +19,7 @@ use crate::error::ProtoError;
 use crate::limits::{Config, LEGACY_MAX_VALUES};
 use crate::session::SimHandle;
 use crate::shutdown::Shutdown;
-use octopus_sim::{Env, EpisodeStatus, ResetOptions, Scene};
+use octopus_sim::{Env, EpisodeStatus, ResetOptions};
 use std::sync::Arc;
 use tokio::sync::{mpsc, OwnedSemaphorePermit};
 use tokio::time::{self, Instant};
@@ -138,6 +138,7 @@ impl Handler {
         };
         let mut deadline = self.next_deadline();
         let mut first = true;
+        self.quick_ack();
         loop {
             let line = match self.read_line(&mut deadline).await {
                 Ok(line) => line,
@@ -164,8 +165,10 @@ impl Handler {
     /// Builds the connection's environment on its simulation thread.
     async fn make_env(&self, sim: &SimHandle) -> Result<Task, ProtoError> {
         let name = self.legacy.scene.clone();
+        let scenes = self.config.scenes.clone();
         sim.call(move |session| {
-            let scene = Scene::builtin(&name)
+            let scene = scenes
+                .get(&name)
                 .map_err(|e| ProtoError::internal(format!("legacy scene: {e}")))?;
             let env =
                 Env::new(scene).map_err(|e| ProtoError::internal(format!("legacy scene: {e}")))?;
@@ -230,7 +233,7 @@ impl Handler {
         let mut action = Vec::with_capacity(got);
         for index in 0..got {
             let line = self.expect_line(deadline, "STEP").await?;
-            let x = parse_double(&line)
+            let x = parse_double_with(&line, self.legacy.decimal)
                 .map_err(|source| fail(LegacyError::BadValue { index, source }))?;
             if x.is_nan() {
                 return Err(fail(LegacyError::NotANumber { index }));
@@ -339,6 +342,21 @@ impl Handler {
         }
     }
 
+    /// Leaves the socket's interactive ("ping-pong") acknowledgement mode, so
+    /// that the agent's next segment is acknowledged at once instead of after
+    /// the delayed-ACK timer (40 ms on Linux).
+    ///
+    /// NOTE: 2006 agents write every line with its own `send` and leave
+    /// Nagle's algorithm on, so after `STEP` they hold the count and the values
+    /// back until `STEP` is acknowledged; and having just written a reply, the
+    /// kernel delays that acknowledgement, hoping to piggyback it on data we
+    /// cannot send before the values arrive: 40 ms per step, 22 steps/s.
+    /// Linux leaves quick-ACK mode again by itself, so this is re-armed after
+    /// every reply (BENCHMARKS.md, "Legacy port"; protocol/LEGACY.md, "Speed").
+    fn quick_ack(&self) {
+        quick_ack(self.connection.socket());
+    }
+
     /// Writes a reply, bounded by the idle timeout so an agent that stops
     /// reading cannot hold the session forever.
     async fn write(&mut self, reply: String) -> Result<(), Stop> {
@@ -352,9 +370,24 @@ impl Handler {
             }),
             None => write.await,
         };
-        result.map_err(|e| Stop::Failed(LegacyError::Io(e)))
+        result.map_err(|e| Stop::Failed(LegacyError::Io(e)))?;
+        self.quick_ack();
+        Ok(())
     }
 }
+
+/// Sets `TCP_QUICKACK` (see [`Handler::quick_ack`]).
+#[cfg(any(target_os = "linux", target_os = "android"))]
+fn quick_ack(socket: &tokio::net::TcpStream) {
+    if let Err(e) = socket2::SockRef::from(socket).set_tcp_quickack(true) {
+        debug!(cause = %e, "cannot set TCP_QUICKACK");
+    }
+}
+
+/// Elsewhere there is no `TCP_QUICKACK`; the server's own `TCP_NODELAY` and
+/// one write per reply are all it can do.
+#[cfg(not(any(target_os = "linux", target_os = "android")))]
+fn quick_ack(_socket: &tokio::net::TcpStream) {}
 
 /// Appends `n` and then each value on its own line (no final newline).
 fn push_values(out: &mut String, values: &[f64]) {

@@ -34,8 +34,8 @@ use tracing::{info, warn, Instrument};
 /// What every legacy connection gets.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LegacyConfig {
-    /// Built-in scene of each connection's environment (default:
-    /// [`DEFAULT_LEGACY_SCENE`]).
+    /// Scene of each connection's environment, a name in the server's
+    /// [`Config::scenes`] (default: [`DEFAULT_LEGACY_SCENE`]).
     pub scene: String,
     /// Seed of a connection's first episode; later `START`s draw the next
     /// episodes of it, like protocol v1's `reset` without a seed (default 0).
@@ -43,6 +43,9 @@ pub struct LegacyConfig {
     /// Directory for the 2006 reward logs that `START_LOG` asks for, under
     /// server-chosen names; `None` (the default) writes none.
     pub log_dir: Option<std::path::PathBuf>,
+    /// How a comma in an action value is read (default: [`Decimal::Auto`],
+    /// en_US as in 2006 and a decimal comma where en_US refuses the line).
+    pub decimal: parse::Decimal,
 }
 
 impl Default for LegacyConfig {
@@ -51,6 +54,7 @@ impl Default for LegacyConfig {
             scene: DEFAULT_LEGACY_SCENE.to_string(),
             seed: 0,
             log_dir: None,
+            decimal: parse::Decimal::default(),
         }
     }
 }
@@ -60,13 +64,10 @@ impl LegacyConfig {
     /// server's limits, so a typo fails at startup instead of on every
     /// connection.
     pub fn validate(&self, config: &Config) -> Result<(), String> {
-        let scene = octopus_sim::Scene::builtin(&self.scene).map_err(|e| {
-            format!(
-                "legacy scene {:?} is not available: {e}; built-in scenes: {}",
-                self.scene,
-                octopus_sim::BUILTIN_SCENES.join(", ")
-            )
-        })?;
+        let scene = config
+            .scenes
+            .get(&self.scene)
+            .map_err(|e| format!("legacy scene {:?} is not available: {e}", self.scene))?;
         if scene.compartments() > config.max_compartments {
             return Err(format!(
                 "legacy scene {:?} has {} compartments, over the limit of {}",

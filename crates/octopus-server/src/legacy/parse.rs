@@ -10,6 +10,22 @@
 //! Unicode digits). Scanner's hexadecimal floats (`0x1.8p1`, never written by
 //! `Double.toString`) are refused. The decimal value is then converted with
 //! correct rounding, as `Double.parseDouble` does.
+//!
+//! # Decimal commas
+//!
+//! Agents written against a JVM in a comma locale (de_DE, fr_FR, ...), or
+//! that format numbers the way one does (`str(a).replace('.', ',')`), send
+//! `0,32`, which the 2006 server of such a machine read as 0.32. Every line
+//! holds one number, so a comma can never separate two numbers; it is either
+//! en_US digit grouping or a decimal comma. [`Decimal`] says how a comma is
+//! read: by default ([`Decimal::Auto`]) a line means what it meant to the
+//! en_US server of 2006, and a line that server refused is read with a
+//! decimal comma instead. The two readings differ only on lines of the form
+//! `d,ddd` (one comma, exactly three digits after it): without an exponent
+//! both readings are at least 1 in magnitude with the same sign, so as an
+//! action, clamped into [0, 1], they are the same value; with one
+//! (`1,234E-5`) they differ, and [`Decimal::Comma`] reads such lines as a
+//! comma-locale agent meant them.
 
 /// Why a line is not a number.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -30,6 +46,48 @@ pub enum NumberError {
         /// The offending line (trimmed).
         line: String,
     },
+}
+
+/// How a comma in a number is read (see the [module docs](self)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Decimal {
+    /// As the 2006 server in en_US read it; where that refuses the line, as a
+    /// decimal comma (`0,32` is 0.32, `1,000.5` is 1000.5).
+    #[default]
+    Auto,
+    /// Only as the 2006 server in en_US read it (`,` is digit grouping).
+    Point,
+    /// Only as a decimal comma, as Scanner in a comma locale read it: one
+    /// comma at most, no point and no digit grouping (`0,32`, `-1,5E-3`, `,5`).
+    Comma,
+}
+
+/// Parses one line holding a double, reading a comma as `decimal` says.
+pub fn parse_double_with(line: &str, decimal: Decimal) -> Result<f64, NumberError> {
+    match decimal {
+        Decimal::Point => parse_double(line),
+        Decimal::Comma => parse_decimal_comma(line),
+        Decimal::Auto => parse_double(line).or_else(|e| match e {
+            NumberError::Syntax { .. } if line.contains(',') => {
+                parse_decimal_comma(line).map_err(|_| e)
+            }
+            e => Err(e),
+        }),
+    }
+}
+
+/// Parses a double whose decimal separator is a comma.
+fn parse_decimal_comma(line: &str) -> Result<f64, NumberError> {
+    let token = nonempty(line)?;
+    if token.contains('.') || token.matches(',').count() > 1 {
+        return Err(NumberError::Syntax {
+            line: token.to_string(),
+        });
+    }
+    // With one comma at most and no point, the point form has no grouping.
+    parse_double(&token.replacen(',', ".", 1)).map_err(|_| NumberError::Syntax {
+        line: token.to_string(),
+    })
 }
 
 /// Parses one line as Scanner's `nextDouble` would (after trimming).
@@ -221,6 +279,65 @@ mod tests {
         }
         assert_eq!(parse_double(""), Err(NumberError::Empty));
         assert_eq!(parse_double(" \r"), Err(NumberError::Empty));
+    }
+
+    /// A comma-locale agent's lines (`str(a).replace('.', ',')` in Python).
+    #[test]
+    fn decimal_commas() {
+        let cases: &[(&str, f64)] = &[
+            ("0,32", 0.32),
+            ("1,0", 1.0),
+            ("-0,5", -0.5),
+            (",5", 0.5),
+            ("5,", 5.0),
+            ("0,123", 0.123),
+            ("1,5e-05", 1.5e-5),
+            ("7,2E3", 7200.0),
+            (" 0,25\r", 0.25),
+            ("0,30000000000000004", 0.30000000000000004),
+        ];
+        for &(line, want) in cases {
+            for mode in [Decimal::Auto, Decimal::Comma] {
+                let got = parse_double_with(line, mode).unwrap_or_else(|e| panic!("{line:?}: {e}"));
+                assert_eq!(
+                    got.to_bits(),
+                    want.to_bits(),
+                    "{line:?} in {mode:?} gave {got}"
+                );
+            }
+            assert!(parse_double_with(line, Decimal::Point).is_err(), "{line:?}");
+        }
+        // What en_US read stays as it was in `Auto`; `Comma` reads the comma as decimal.
+        for (line, auto, comma) in [
+            ("1,000", Some(1000.0), Some(1.0)),
+            ("1,234e-5", Some(0.01234), Some(1.234e-5)),
+            ("0.5", Some(0.5), None),
+            ("1,000.5", Some(1000.5), None),
+            ("12,345,678", Some(12_345_678.0), None),
+            ("0,1,2", None, None),
+            ("1,2.5", None, None),
+            ("0,", Some(0.0), Some(0.0)),
+            (",", None, None),
+            ("0,x", None, None),
+        ] {
+            assert_eq!(
+                parse_double_with(line, Decimal::Auto).ok(),
+                auto,
+                "{line:?} auto"
+            );
+            assert_eq!(
+                parse_double_with(line, Decimal::Comma).ok(),
+                comma,
+                "{line:?} comma"
+            );
+        }
+        // The error names the line as it came.
+        assert_eq!(
+            parse_double_with("0,1,2", Decimal::Auto),
+            Err(NumberError::Syntax {
+                line: "0,1,2".into()
+            })
+        );
     }
 
     #[test]
