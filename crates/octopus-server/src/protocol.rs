@@ -175,7 +175,13 @@ impl Request {
         };
         let data = match obj.remove("data") {
             None | Some(Value::Null) => Map::new(),
-            Some(Value::Object(map)) => map,
+            // PROTOCOL.md 3.4: a member that is null means the same as an
+            // omitted one, for every command (`"seeds": null` is no batch
+            // reset); a required member that is null is then missing.
+            Some(Value::Object(mut map)) => {
+                map.retain(|_, v| !v.is_null());
+                map
+            }
             Some(other) => {
                 return Err(fail(
                     id,
@@ -221,11 +227,42 @@ pub(crate) fn parse_data<T: serde::de::DeserializeOwned>(
 #[serde(deny_unknown_fields)]
 pub struct Empty {}
 
+/// Reads a non-negative integer the way JSON Schema (and a JSON parser that
+/// has only doubles) sees one: any number with an integral value, however it
+/// is written (`2`, `2.0`, `2e0`). PROTOCOL.md 3.4, so that the schemas and
+/// the server agree on `"protocol": 1.0` and `"count": 2.0`.
+fn integer_value(v: &Value) -> Option<u64> {
+    match v {
+        Value::Number(n) => n.as_u64().or_else(|| {
+            // NOTE: a number with a fraction or an exponent is parsed as an
+            // f64; 2^64 itself is the first double out of range.
+            let f = n.as_f64()?;
+            (f.fract() == 0.0 && (0.0..18_446_744_073_709_551_616.0).contains(&f))
+                .then_some(f as u64)
+        }),
+        _ => None,
+    }
+}
+
+/// `deserialize_with` for a required integer field (see [`integer_value`]).
+fn wire_u64<'de, D: serde::Deserializer<'de>>(d: D) -> Result<u64, D::Error> {
+    let v = Value::deserialize(d)?;
+    integer_value(&v).ok_or_else(|| {
+        serde::de::Error::custom(format!("expected a non-negative integer, got {v}"))
+    })
+}
+
+/// `deserialize_with` for an optional integer field (see [`integer_value`]).
+fn wire_u64_opt<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<u64>, D::Error> {
+    wire_u64(d).map(Some)
+}
+
 /// `hello` request data.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HelloRequest {
     /// The protocol version the client speaks.
+    #[serde(deserialize_with = "wire_u64")]
     pub protocol: u64,
     /// Free-form client name, logged.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -272,7 +309,11 @@ pub struct MakeRequest {
     pub record: Option<bool>,
     /// Make a batch of this many environments of the scene (PROTOCOL.md
     /// 4.10); `None` = one environment, as without batching.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(
+        default,
+        deserialize_with = "wire_u64_opt",
+        skip_serializing_if = "Option::is_none"
+    )]
     pub count: Option<u64>,
     /// How a batch restarts finished episodes; only with `count`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -293,10 +334,12 @@ pub enum AutoresetMode {
     Disabled,
 }
 
-/// A reset seed: any integer in 0 ..= 2^64 - 1.
+/// A reset seed: any integer in 0 ..= 2^64 - 1, written as a JSON integer
+/// (or, as JSON Schema allows, as a number with an integral value: `1e3` is
+/// 1000; above 2^53 only plain digits are exact).
 ///
-/// Deserialized by hand so that `-1`, `1.5`, `1e3` and `2^64` all get one
-/// clear message instead of serde's generic ones.
+/// Deserialized by hand so that `-1`, `1.5` and `2^64` all get one clear
+/// message instead of serde's generic ones.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(transparent)]
 pub struct Seed(pub u64);
@@ -304,10 +347,7 @@ pub struct Seed(pub u64);
 impl<'de> Deserialize<'de> for Seed {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let v = Value::deserialize(d)?;
-        match &v {
-            Value::Number(n) if n.is_u64() => n.as_u64().map(Seed).ok_or_else(|| seed_error(&v)),
-            _ => Err(seed_error(&v)),
-        }
+        integer_value(&v).map(Seed).ok_or_else(|| seed_error(&v))
     }
 }
 
@@ -370,8 +410,41 @@ pub struct StepRequest {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SetStateRequest {
-    /// A state from `get_state`.
+    /// A state from `get_state` (its `seed` a decimal string, or an integer).
+    #[serde(
+        serialize_with = "state_with_string_seed",
+        deserialize_with = "state_with_any_seed"
+    )]
     pub state: EnvState,
+}
+
+/// Writes a state with its `seed` as a decimal string: a seed is a 64-bit
+/// integer, which a JSON parser with only doubles (JavaScript's) would round
+/// above 2^53 and so restore a different episode sequence (PROTOCOL.md 3.4).
+fn state_with_string_seed<S: Serializer>(state: &EnvState, s: S) -> Result<S::Ok, S::Error> {
+    let mut v = serde_json::to_value(state).map_err(serde::ser::Error::custom)?;
+    if let Some(seed) = v.get_mut("seed") {
+        *seed = Value::String(state.seed.to_string());
+    }
+    v.serialize(s)
+}
+
+/// Reads a state whose `seed` is a decimal string (as `get_state` writes it)
+/// or an integer.
+fn state_with_any_seed<'de, D: serde::Deserializer<'de>>(d: D) -> Result<EnvState, D::Error> {
+    let mut v = Value::deserialize(d)?;
+    if let Some(seed) = v.get_mut("seed") {
+        if let Value::String(text) = seed {
+            let n = text.parse::<u64>().map_err(|_| {
+                serde::de::Error::custom(format!(
+                    "state.seed must be a decimal integer from 0 to {}, got {text:?}",
+                    u64::MAX
+                ))
+            })?;
+            *seed = Value::from(n);
+        }
+    }
+    serde_json::from_value(v).map_err(serde::de::Error::custom)
 }
 
 /// The limits object of the `hello` reply.
@@ -527,7 +600,8 @@ pub struct BatchObserveReply {
 /// `get_state` reply data.
 #[derive(Debug, Clone, Serialize)]
 pub struct StateReply {
-    /// The opaque simulation state.
+    /// The opaque simulation state, its `seed` a decimal string.
+    #[serde(serialize_with = "state_with_string_seed")]
     pub state: EnvState,
 }
 
@@ -903,7 +977,16 @@ mod tests {
 
     #[test]
     fn seeds_are_checked() {
-        for bad in ["-1", "1.5", "1.0", "1e3", "18446744073709551616", "\"7\""] {
+        for bad in [
+            "-1",
+            "1.5",
+            "-1.0",
+            "1e-3",
+            "18446744073709551616",
+            "1.8446744073709552e19",
+            "\"7\"",
+            "true",
+        ] {
             let e = parse_err(&format!(r#"{{"type":"reset","data":{{"seed":{bad}}}}}"#));
             assert_eq!(e.error.code, ErrorCode::BadRequest, "{bad}");
             assert!(
@@ -914,6 +997,21 @@ mod tests {
         }
         let ok = Request::parse(r#"{"type":"reset","data":{"seed":18446744073709551615}}"#);
         assert!(ok.is_ok());
+        // Integral values however written, as JSON Schema reads them.
+        for (text, seed) in [
+            ("1.0", 1),
+            ("1e3", 1000),
+            ("-0.0", 0),
+            ("1e19", 10u64.pow(19)),
+        ] {
+            match Request::parse(&format!(r#"{{"type":"reset","data":{{"seed":{text}}}}}"#)) {
+                Ok(Request {
+                    command: Command::Reset(r),
+                    ..
+                }) => assert_eq!(r.seed, Some(Seed(seed)), "{text}"),
+                other => panic!("{text}: {other:?}"),
+            }
+        }
         // null is the same as omitted.
         match Request::parse(r#"{"type":"reset","data":{"seed":null}}"#) {
             Ok(Request {
@@ -922,6 +1020,73 @@ mod tests {
             }) => assert!(r.seed.is_none()),
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn null_members_mean_omitted() {
+        match Request::parse(r#"{"type":"reset","data":{"seeds":null,"seed":3,"options":null}}"#) {
+            Ok(Request {
+                command: Command::Reset(r),
+                ..
+            }) => assert_eq!((r.seed, r.options.is_none()), (Some(Seed(3)), true)),
+            other => panic!("{other:?}"),
+        }
+        let e = parse_err(r#"{"type":"step","data":{"action":null}}"#);
+        assert_eq!(e.error.code, ErrorCode::BadRequest);
+        assert!(
+            e.error.message.contains("missing field `action`"),
+            "{}",
+            e.error.message
+        );
+        let e = parse_err(r#"{"type":"make","data":{"overrides":{"pressure":null}}}"#);
+        assert_eq!(e.error.code, ErrorCode::BadRequest, "null inside overrides");
+    }
+
+    #[test]
+    fn integers_are_integral_values() {
+        for (text, ok) in [
+            ("1", true),
+            ("1.0", true),
+            ("1e0", true),
+            ("1.5", false),
+            ("-1", false),
+        ] {
+            let line = format!(r#"{{"type":"hello","data":{{"protocol":{text}}}}}"#);
+            assert_eq!(Request::parse(&line).is_ok(), ok, "protocol {text}");
+            let line = format!(r#"{{"type":"make","data":{{"count":{text}}}}}"#);
+            assert_eq!(Request::parse(&line).is_ok(), ok, "count {text}");
+        }
+    }
+
+    #[test]
+    fn states_carry_their_seed_as_a_string() {
+        let mut env = octopus_sim::Env::new(octopus_sim::Scene::builtin("arm-1").unwrap()).unwrap();
+        let big = (1u64 << 53) + 1;
+        env.reset(Some(big), &ResetOptions::default()).unwrap();
+        let line =
+            Reply::ok(None, ReplyBody::GetState(StateReply { state: env.state() })).to_line();
+        let v: Value = serde_json::from_slice(&line).unwrap();
+        assert_eq!(v["data"]["state"]["seed"], Value::from(big.to_string()));
+        // What get_state wrote is what set_state reads, and an integer seed still works.
+        for seed in [v["data"]["state"]["seed"].clone(), Value::from(big)] {
+            let mut state = v["data"]["state"].clone();
+            state["seed"] = seed;
+            let line = serde_json::json!({"type": "set_state", "data": {"state": state}});
+            match Request::parse(&line.to_string()) {
+                Ok(Request {
+                    command: Command::SetState(r),
+                    ..
+                }) => assert_eq!(r.state, env.state()),
+                other => panic!("{other:?}"),
+            }
+        }
+        let mut state = v["data"]["state"].clone();
+        state["seed"] = Value::from("12x");
+        let line = serde_json::json!({"type": "set_state", "data": {"state": state}});
+        assert!(parse_err(&line.to_string())
+            .error
+            .message
+            .contains("state.seed"));
     }
 
     #[test]

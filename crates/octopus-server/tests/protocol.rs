@@ -222,11 +222,11 @@ async fn env_errors_keep_the_session_exactly() {
     let r = c.request(json!({"type": "observe"})).await;
     assert_eq!(ok_data(&r, "observe")["observation"], obs0);
 
+    // An integral value is an integer however it is written (PROTOCOL.md 3.4),
+    // so `1.0` and `1e3` are seeds; a fraction, a sign or 2^64 are not.
     for seed in [
         json!(-1),
         json!(1.5),
-        json!(1.0),
-        json!(1e3),
         json!("7"),
         json!(18446744073709551616.0),
     ] {
@@ -246,6 +246,12 @@ async fn env_errors_keep_the_session_exactly() {
         "bad_request",
     );
 
+    for (written, seed) in [(json!(1.0), 1), (json!(1e3), 1000)] {
+        let r = c
+            .request(json!({"type": "reset", "data": {"seed": written}}))
+            .await;
+        assert_eq!(ok_data(&r, "reset")["info"]["seed"], seed, "{written}");
+    }
     let r = c
         .request(json!({"type": "reset", "data": {"seed": 18446744073709551615u64}}))
         .await;
