@@ -135,3 +135,41 @@ def test_the_python_client_sends_schema_valid_requests(request_schema):
     assert [x["type"] for x in lines] == ["hello", "make", "make", "reset", "reset", "step", "observe", "close"]
     for obj in lines:
         assert not errors_of(request_schema, obj), (obj, errors_of(request_schema, obj))
+
+
+def test_the_boundary_cases_get_their_verdict_from_the_schema(request_schema):
+    """protocol/schema/request-boundaries.json: the verdicts the server gives too
+    (crates/octopus-server/tests/schema_boundaries.rs sends each case to the server)."""
+    cases = json.loads((SCHEMA_DIR / "request-boundaries.json").read_text())["cases"]
+    assert len(cases) > 40
+    wrong = [
+        (c["why"], c["request"], errors_of(request_schema, c["request"]))
+        for c in cases
+        if (not errors_of(request_schema, c["request"])) != c["valid"]
+    ]
+    assert not wrong, wrong
+
+
+def test_the_boundary_cases_get_the_same_verdict_from_the_server(server):
+    cases = json.loads((SCHEMA_DIR / "request-boundaries.json").read_text())["cases"]
+    for c in cases:
+        with server.raw() as conn:
+            reply = conn.request(c["request"])
+        refused = reply.get("error", {}).get("code") in ("bad_request", "unknown_command", "bad_json")
+        assert refused != c["valid"], (c["why"], c["request"], reply)
+
+
+def test_scene_schema_accepts_the_built_in_scenes_as_the_cli_prints_them():
+    import subprocess
+
+    from octopus_harness import octopus_bin
+
+    scene_schema = validator("scene.schema.json")
+    xml = Path(__file__).resolve().parent.parent / "crates" / "octopus-sim" / "scenes" / "2006"
+    for path in sorted(xml.glob("*.xml"))[:3]:
+        out = subprocess.run(
+            [str(octopus_bin()), "convert", str(path), "--to", "json"],
+            check=True, capture_output=True, text=True,
+        )
+        scene = json.loads(out.stdout)
+        assert not errors_of(scene_schema, scene), (path.name, errors_of(scene_schema, scene))
