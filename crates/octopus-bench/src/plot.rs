@@ -1,4 +1,5 @@
-//! Log-log line charts as SVG (plotters' SVG backend: no fonts or system libraries needed).
+//! Log-log line charts as SVG (plotters' SVG backend, with the text measured in the fonts that
+//! octopus-render embeds, so no system font or library is needed).
 
 use std::path::Path;
 
@@ -37,6 +38,9 @@ pub(crate) fn loglog(
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
     }
+    // NOTE: plotters with `ab_glyph` (which the renderer enables in the same build) measures
+    // every label with a registered font and fails with `FontUnavailable` without one.
+    octopus_render::register_fonts();
     let rows = panels.len().div_ceil(cols.max(1)).max(1);
     let size = (520 * cols as u32, 400 * rows as u32);
     let err = |e: &dyn std::fmt::Display| BenchError::Plot(e.to_string());

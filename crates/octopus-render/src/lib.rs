@@ -141,8 +141,33 @@ pub fn render_file(
     out: &Path,
     options: &RenderOptions,
 ) -> Result<Report, RenderError> {
+    render_file_with(path, out, options, &mut |_| {})
+}
+
+/// [`render_file`], telling `progress` how far it got.
+pub fn render_file_with(
+    path: &Path,
+    out: &Path,
+    options: &RenderOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<Report, RenderError> {
     let file = File::open(path).map_err(|e| RenderError::Record(RecordError::Io(e)))?;
-    render(BufReader::new(file), out, options)
+    render_with(BufReader::new(file), out, options, progress)
+}
+
+/// How far a render got, for a progress display.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Progress {
+    /// The recording has been replayed (verified) and `to_draw` frames will be drawn.
+    Replayed {
+        /// Frames to draw (the GIF's, plus every frame with [`RenderOptions::frames`]).
+        to_draw: usize,
+    },
+    /// One more frame has been drawn (`drawn` of `to_draw` so far).
+    Drew {
+        /// Frames drawn so far.
+        drawn: usize,
+    },
 }
 
 /// Renders a recording read from `input` into the directory `out`: `episode.gif`,
@@ -151,6 +176,17 @@ pub fn render<R: BufRead>(
     input: R,
     out: &Path,
     options: &RenderOptions,
+) -> Result<Report, RenderError> {
+    render_with(input, out, options, &mut |_| {})
+}
+
+/// [`render`], telling `progress` how far it got: drawing the frames takes most of the time
+/// (a second or more per hundred frames at the default width).
+pub fn render_with<R: BufRead>(
+    input: R,
+    out: &Path,
+    options: &RenderOptions,
+    progress: &mut dyn FnMut(Progress),
 ) -> Result<Report, RenderError> {
     if options.max_gif_frames < 2 || !(200..=4000).contains(&options.width) {
         return Err(RenderError::Option(
@@ -188,13 +224,22 @@ pub fn render<R: BufRead>(
     files.push(png);
 
     let picks = subsample(ep.frames.len(), options.max_gif_frames);
+    let to_draw = if options.frames {
+        ep.frames.len()
+    } else {
+        picks.len()
+    };
+    progress(Progress::Replayed { to_draw });
     let mut images = Vec::with_capacity(picks.len());
+    let mut drawn = 0;
     for (i, f) in ep.frames.iter().enumerate() {
         let wanted = picks.binary_search(&i).is_ok();
         if !wanted && !options.frames {
             continue;
         }
         let image = raster::draw(&ep.setting, f, bounds, size.0, size.1)?;
+        drawn += 1;
+        progress(Progress::Drew { drawn });
         if options.frames {
             let p = out.join(format!("frame-{i:04}.png"));
             raster::write_png(&image, &p)?;
@@ -292,8 +337,10 @@ pub fn frame_size(bounds: Bounds, width: u32) -> (u32, u32) {
     (width & !1, h & !1)
 }
 
-/// Registers the embedded fonts as plotters' `sans-serif`, once per process.
-fn register_fonts() {
+/// Registers the embedded fonts as plotters' `sans-serif`, once per process. Rendering calls
+/// it; other plotters users in the same program (the benchmarks' charts) call it before
+/// drawing text, which plotters with `ab_glyph` cannot measure without a registered font.
+pub fn register_fonts() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| {
         let regular = include_bytes!("../assets/DejaVuSans-subset.ttf");
