@@ -1,5 +1,10 @@
 //! Command-line arguments of `octopus` (clap derive).
+//!
+//! Two stages, as in ripgrep: clap only checks the shape of the flags here; turning them into
+//! a server configuration ([`ServeArgs::config`]) reads the operator's scene files and checks
+//! what clap cannot.
 
+use crate::scene_files::{self, Loader};
 use clap::{Args, Parser, Subcommand};
 use octopus_server::legacy::LegacyConfig;
 use octopus_server::limits::{
@@ -8,6 +13,7 @@ use octopus_server::limits::{
     DEFAULT_MAX_TARGETS, DEFAULT_PORT, TOKEN_ENV,
 };
 use octopus_server::Config;
+use octopus_sim::Variant;
 use std::net::IpAddr;
 use std::time::Duration;
 
@@ -25,8 +31,16 @@ pub struct Cli {
 pub enum Command {
     /// Serve the simulation over TCP (line-delimited JSON, protocol v1).
     Serve(Box<ServeArgs>),
-    /// List the built-in scene names, one per line.
-    Scenes,
+    /// List every scene name (built-ins, the arm-N family, and the scene files given), one per
+    /// line: the name, a tab, what it is.
+    Scenes(ScenesArgs),
+    /// Play episodes of a scene in this process with a simple policy and print their returns.
+    Run(RunArgs),
+    /// Convert a scene file (TOML, JSON or 2006 XML) to TOML or JSON on stdout.
+    Convert(ConvertArgs),
+    /// Check scene files (or every scene file in a directory): exit 1 if any is bad, with the
+    /// first error of each bad file.
+    Validate(ValidateArgs),
     /// Run a benchmark (build with --release): results on stdout, CSV and SVG in --out.
     Bench(BenchArgs),
     /// Print the score table of every agent run in an evaluation results log.
@@ -39,6 +53,100 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Draw a recording: an animated GIF, an SVG still, a reward plot, optionally PNG frames.
     Render(RenderArgs),
+}
+
+/// The model variant named on the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum VariantArg {
+    /// The 2006 physics description, word for word.
+    Described,
+    /// What the 2006 Java program computed.
+    Legacy,
+}
+
+impl From<VariantArg> for Variant {
+    fn from(v: VariantArg) -> Variant {
+        match v {
+            VariantArg::Described => Variant::Described,
+            VariantArg::Legacy => Variant::Legacy,
+        }
+    }
+}
+
+/// Flags of `octopus scenes`.
+#[derive(Debug, Args)]
+pub struct ScenesArgs {
+    /// Also list the scenes of every scene file in this directory, as `serve --scenes DIR`
+    /// registers them (repeatable).
+    #[arg(long, value_name = "DIR")]
+    pub scenes: Vec<std::path::PathBuf>,
+}
+
+/// Flags of `octopus run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// A scene name (built-in or arm-N) or a scene file (.toml, .json, .xml).
+    #[arg(value_name = "SCENE|FILE")]
+    pub scene: String,
+    /// Episodes to play.
+    #[arg(long, default_value_t = 1, value_parser = at_least_one_u64)]
+    pub episodes: u64,
+    /// Seed of the first episode; later episodes are the next episodes of it (as protocol v1's
+    /// `reset` without a seed). The random policy draws from it too.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// The actions: `zero`, `one`, `random` (uniform in [0, 1]), `constant:X`, or `wave` (a
+    /// contraction wave running from base to tip).
+    #[arg(long, default_value = "random", value_parser = crate::run::Policy::parse)]
+    pub policy: crate::run::Policy,
+    /// Model variant, replacing the scene's (a 2006 XML file is otherwise `described`).
+    #[arg(long, value_enum)]
+    pub variant: Option<VariantArg>,
+    /// Stop each episode after this many actions even before its time limit.
+    #[arg(long, value_parser = at_least_one_u64)]
+    pub max_steps: Option<u64>,
+    /// Write the episodes as a recording (JSON Lines), for `octopus replay` and
+    /// `octopus render`; an existing file is replaced.
+    #[arg(long, value_name = "FILE")]
+    pub record: Option<std::path::PathBuf>,
+}
+
+/// The formats `octopus convert` writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum OutputFormat {
+    /// The scene type as TOML.
+    Toml,
+    /// The scene type as JSON (the inline scene of protocol v1's `make`).
+    Json,
+}
+
+/// Flags of `octopus convert`.
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// The scene file (.toml, .json or .xml; the extension says which).
+    pub file: std::path::PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "toml")]
+    pub to: OutputFormat,
+    /// Model variant of the output (a 2006 XML file is otherwise read as `described`; TOML
+    /// and JSON keep theirs).
+    #[arg(long, value_enum)]
+    pub variant: Option<VariantArg>,
+    /// The scene's name in the output [default: the file stem].
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Write to this file instead of stdout.
+    #[arg(long, short)]
+    pub out: Option<std::path::PathBuf>,
+}
+
+/// Flags of `octopus validate`.
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// Scene files, or directories whose scene files are all checked together (as `serve
+    /// --scenes DIR` would register them).
+    #[arg(required = true, value_name = "FILE|DIR")]
+    pub paths: Vec<std::path::PathBuf>,
 }
 
 /// Flags of `octopus replay`.
@@ -96,9 +204,10 @@ pub struct BenchArgs {
     /// Which benchmark.
     #[arg(value_enum)]
     pub which: BenchKind,
-    /// Directory for the CSV and SVG outputs.
-    #[arg(long, default_value = "docs/bench")]
-    pub out: std::path::PathBuf,
+    /// Directory for the CSV and SVG outputs [default: octopus-bench in the system's
+    /// temporary directory, so that a run never overwrites committed results].
+    #[arg(long)]
+    pub out: Option<std::path::PathBuf>,
     /// A small version, to check that everything works.
     #[arg(long)]
     pub quick: bool,
@@ -127,9 +236,17 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = DEFAULT_PORT)]
     pub port: u16,
 
-    /// Built-in scene used by `make` when the request names none.
-    #[arg(long, default_value = octopus_sim::DEFAULT_SCENE)]
+    /// Scene `make` uses when the request names none: a scene name, or a scene file
+    /// (.toml, .json, .xml) that is registered under its file stem (a 2006 XML file also as
+    /// legacy-STEM, under the legacy model).
+    #[arg(long, value_name = "NAME|FILE", default_value = octopus_sim::DEFAULT_SCENE)]
     pub scene: String,
+
+    /// Register every scene file (.toml, .json, .xml) in this directory under its file stem,
+    /// so clients can `make` it by name (repeatable). A 2006 XML file NAME.xml gives NAME
+    /// (described model) and legacy-NAME (legacy model). Clients never name a path.
+    #[arg(long, value_name = "DIR")]
+    pub scenes: Vec<std::path::PathBuf>,
 
     /// Log filter for stderr, e.g. `info` or `octopus_server=debug`.
     /// Overrides RUST_LOG; without either, `info`.
@@ -187,9 +304,16 @@ pub struct ServeArgs {
     #[arg(long)]
     pub legacy_port: Option<u16>,
 
-    /// Built-in scene of every legacy connection.
-    #[arg(long, default_value = DEFAULT_LEGACY_SCENE, requires = "legacy_port")]
+    /// Scene of every legacy connection: a scene name, or a scene file registered as for
+    /// --scene (a 2006 XML file is served under the legacy model, as the 2006 program ran it).
+    #[arg(long, value_name = "NAME|FILE", default_value = DEFAULT_LEGACY_SCENE, requires = "legacy_port")]
     pub legacy_scene: String,
+
+    /// How the legacy port reads a comma in a number: `auto` (en_US as in 2006, and a
+    /// decimal comma where en_US refuses, as `0,32`), `point` (en_US only) or `comma` (a
+    /// decimal comma only). See protocol/LEGACY.md.
+    #[arg(long, value_enum, default_value = "auto", requires = "legacy_port")]
+    pub legacy_decimal: DecimalArg,
 
     /// Seed of each legacy connection's first episode (later STARTs draw the
     /// next episodes of it).
@@ -208,9 +332,31 @@ pub struct ServeArgs {
     pub record_dir: Option<std::path::PathBuf>,
 }
 
+/// `--legacy-decimal`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DecimalArg {
+    /// en_US as in 2006; a decimal comma where en_US refuses the line.
+    Auto,
+    /// en_US only (`1,000.5` is digit grouping).
+    Point,
+    /// A decimal comma only (`0,32`; no digit grouping, no point).
+    Comma,
+}
+
+impl From<DecimalArg> for octopus_server::legacy::parse::Decimal {
+    fn from(d: DecimalArg) -> Self {
+        use octopus_server::legacy::parse::Decimal;
+        match d {
+            DecimalArg::Auto => Decimal::Auto,
+            DecimalArg::Point => Decimal::Point,
+            DecimalArg::Comma => Decimal::Comma,
+        }
+    }
+}
+
 impl ServeArgs {
-    /// The server configuration these flags describe, or why they are not
-    /// acceptable.
+    /// The server configuration these flags describe (with the operator's scene files read
+    /// into its catalogue), or why they are not acceptable.
     pub fn config(&self) -> Result<Config, String> {
         let token = self.token.clone().map(AccessToken::new).transpose()?;
         if token.is_none() && !is_loopback(&self.bind) {
@@ -226,8 +372,19 @@ impl ServeArgs {
                 self.bind
             ));
         }
+        let mut files = Loader::default();
+        let fail = |e: anyhow::Error| format!("{e:#}");
+        for dir in &self.scenes {
+            let names = files.add_dir(dir).map_err(fail)?;
+            tracing::debug!(dir = %dir.display(), ?names, "scene files");
+        }
+        let default_scene = scene_name(&mut files, &self.scene, false)?;
+        if self.legacy_port.is_some() {
+            scene_name(&mut files, &self.legacy_scene, true)?;
+        }
         Ok(Config {
-            default_scene: self.scene.clone(),
+            default_scene,
+            scenes: std::sync::Arc::new(files.into_catalogue()),
             max_connections: self.max_connections,
             idle_timeout: (self.idle_timeout > 0).then(|| Duration::from_secs(self.idle_timeout)),
             max_compartments: self.max_compartments,
@@ -242,17 +399,42 @@ impl ServeArgs {
         })
     }
 
-    /// The legacy listener's settings, when `--legacy-port` is given.
-    pub fn legacy(&self) -> Option<(u16, LegacyConfig)> {
+    /// The legacy listener's settings, when `--legacy-port` is given; `config` is the one
+    /// [`config`](Self::config) made (its catalogue holds the legacy scene's file).
+    pub fn legacy(&self, config: &Config) -> Option<(u16, LegacyConfig)> {
         self.legacy_port.map(|port| {
+            let scene = if scene_files::is_file_arg(&self.legacy_scene) {
+                let stem = scene_files::stem(std::path::Path::new(&self.legacy_scene));
+                config.scenes.legacy_name(&stem).to_string()
+            } else {
+                self.legacy_scene.clone()
+            };
             let config = LegacyConfig {
-                scene: self.legacy_scene.clone(),
+                scene,
                 seed: self.legacy_seed,
                 log_dir: self.legacy_log_dir.clone(),
+                decimal: self.legacy_decimal.into(),
             };
             (port, config)
         })
     }
+}
+
+/// The scene name a `--scene`-like argument stands for, registering its file first when it
+/// names one; `legacy` picks the legacy name of a 2006 XML file.
+fn scene_name(files: &mut Loader, arg: &str, legacy: bool) -> Result<String, String> {
+    if !scene_files::is_file_arg(arg) {
+        return Ok(arg.to_string());
+    }
+    let names = files
+        .add_file(std::path::Path::new(arg))
+        .map_err(|e| format!("{e:#}"))?;
+    let stem = names.first().cloned().unwrap_or_default();
+    Ok(if legacy {
+        files.catalogue().legacy_name(&stem).to_string()
+    } else {
+        stem
+    })
 }
 
 /// True for addresses only this machine can reach: `localhost` and loopback
@@ -273,6 +455,11 @@ fn at_least_one(s: &str) -> Result<usize, String> {
         Ok(n) => Ok(n),
         Err(e) => Err(e.to_string()),
     }
+}
+
+/// [`at_least_one`] for 64-bit counts.
+fn at_least_one_u64(s: &str) -> Result<u64, String> {
+    at_least_one(s).map(|n| n as u64)
 }
 
 #[cfg(test)]
@@ -307,8 +494,8 @@ mod tests {
     #[test]
     fn the_legacy_port_needs_loopback_even_with_a_token() {
         let a = serve(&["--legacy-port", "0", "--legacy-scene", "legacy-target"]);
-        assert!(a.config().is_ok());
-        let (port, legacy) = a.legacy().expect("legacy settings");
+        let config = a.config().expect("a valid configuration");
+        let (port, legacy) = a.legacy(&config).expect("legacy settings");
         assert_eq!(
             (port, legacy.scene.as_str(), legacy.seed),
             (0, "legacy-target", 0)
@@ -326,7 +513,7 @@ mod tests {
         assert!(serve(&["--bind", "0.0.0.0", "--token", "s3cret"])
             .config()
             .is_ok());
-        assert!(serve(&[]).legacy().is_none());
+        assert!(serve(&[]).legacy(&Config::default()).is_none());
         // The legacy flags mean nothing without the port.
         assert!(Cli::try_parse_from(["octopus", "serve", "--legacy-seed", "3"]).is_err());
     }

@@ -1,34 +1,43 @@
 //! `octopus`: the octopus arm command line.
 //!
-//! Parses arguments, sets up logging and hands over to
-//! [`octopus_server::server::run`] (mini-redis `src/bin/server.rs`).
-//! Exit codes: 0 success, 1 runtime failure (e.g. the port is taken),
-//! 2 bad usage (clap's own errors, an unknown `--scene`, or a non-loopback
-//! `--bind` without an access token).
+//! Parses arguments, sets up logging and hands over to the libraries:
+//! [`octopus_server::server::run`] for `serve` (mini-redis `src/bin/server.rs`),
+//! the simulation, the recorder, the renderer and the benchmarks for the
+//! everyday jobs.
+//!
+//! Exit codes: 0 success, 1 runtime failure (e.g. the port is taken, a scene
+//! file is bad for `validate`, `run` or `convert`), 2 bad usage (clap's own
+//! errors, an unknown `--scene`, a bad scene file given to `serve`, or a
+//! non-loopback `--bind` without an access token). A closed stdout counts as
+//! success (ripgrep's rule).
 #![deny(missing_docs)]
 
 mod args;
+mod convert;
+mod progress;
+mod run;
+mod scene_files;
+mod scenes;
+mod serve;
+mod validate;
 
-use anyhow::Context as _;
-use args::{Cli, Command, ServeArgs};
+use args::{Cli, Command};
 use clap::Parser;
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::process::ExitCode;
-use tracing_subscriber::EnvFilter;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {
-        Command::Scenes => {
-            let mut out = std::io::stdout().lock();
-            for name in octopus_sim::BUILTIN_SCENES {
-                if let Err(e) = writeln!(out, "{name}") {
-                    return io_exit(&e);
-                }
-            }
-            ExitCode::SUCCESS
-        }
-        Command::Serve(args) => serve(*args),
+        Command::Scenes(args) => outcome(scenes::list(&args)),
+        Command::Run(args) => outcome(run::run(&args)),
+        Command::Convert(args) => outcome(convert::convert(&args)),
+        Command::Validate(args) => match validate::validate(&args) {
+            Ok(true) => ExitCode::SUCCESS,
+            Ok(false) => ExitCode::FAILURE,
+            Err(e) => outcome(Err(e)),
+        },
+        Command::Serve(args) => serve::serve(*args),
         Command::Bench(args) => bench(&args),
         Command::EvaluateSummary(args) => evaluate_summary(&args.log),
         Command::EvaluateSeeds(args) => evaluate_seeds(&args),
@@ -67,8 +76,26 @@ fn replay(args: &args::ReplayArgs) -> ExitCode {
     }
 }
 
-/// Renders a recording into `--out`.
+/// Exit 0, or 1 with the error (a closed stdout is success).
+fn outcome(result: anyhow::Result<()>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            let broken_pipe = e
+                .downcast_ref::<std::io::Error>()
+                .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe);
+            if broken_pipe {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("octopus: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Renders a recording into `--out`, with a progress bar over the frames drawn.
 fn render(args: &args::RenderArgs) -> ExitCode {
+    use octopus_render::Progress;
     let options = octopus_render::RenderOptions {
         episode: args.episode,
         frames: args.frames,
@@ -76,12 +103,39 @@ fn render(args: &args::RenderArgs) -> ExitCode {
         max_gif_frames: args.max_gif_frames,
         width: args.width,
     };
-    match octopus_render::render_file(&args.file, &args.out, &options) {
+    let mut bar = indicatif::ProgressBar::hidden();
+    let mut on_progress = |p: Progress| match p {
+        Progress::Replayed { to_draw } => bar = progress::bar(to_draw as u64, "render"),
+        Progress::Drew { drawn } => bar.set_position(drawn as u64),
+    };
+    let result =
+        octopus_render::render_file_with(&args.file, &args.out, &options, &mut on_progress);
+    bar.finish_and_clear();
+    match result {
         Ok(report) => {
-            for path in &report.files {
-                println!("wrote {}", path.display());
+            // One line per file, except the PNG frames: one line for all of them.
+            let is_frame = |p: &std::path::Path| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with("frame-") && n.ends_with(".png"))
+            };
+            let mut text = String::new();
+            let frames: Vec<_> = report.files.iter().filter(|p| is_frame(p)).collect();
+            for path in report.files.iter().filter(|p| !is_frame(p)) {
+                text.push_str(&format!("wrote {}\n", path.display()));
             }
-            ExitCode::SUCCESS
+            if let (Some(first), Some(last)) = (frames.first(), frames.last()) {
+                text.push_str(&format!(
+                    "wrote {} frames {} .. {}\n",
+                    frames.len(),
+                    first.display(),
+                    last.display()
+                ));
+            }
+            match std::io::stdout().lock().write_all(text.as_bytes()) {
+                Ok(()) => ExitCode::SUCCESS,
+                Err(e) => io_exit(&e),
+            }
         }
         Err(e) => {
             eprintln!("octopus: {}: {e}", args.file.display());
@@ -91,7 +145,7 @@ fn render(args: &args::RenderArgs) -> ExitCode {
 }
 
 /// Loads the suite and opens the results log for `serve --evaluate`.
-fn evaluation(
+pub(crate) fn evaluation(
     suite: &std::path::Path,
     results: &std::path::Path,
 ) -> anyhow::Result<octopus_server::evaluate::EvaluationMode> {
@@ -109,21 +163,42 @@ fn evaluation(
     Ok(EvaluationMode(std::sync::Arc::new(eval)))
 }
 
-/// Prints the score tables of a results log.
+/// Prints the score tables of a results log; a log without a single valid line is an error.
 fn evaluate_summary(path: &std::path::Path) -> ExitCode {
-    use octopus_server::evaluate::{log::read_log, score::summarize};
-    let (lines, bad) = match read_log(path) {
-        Ok(read) => read,
+    use octopus_server::evaluate::{log::parse_log, score::summarize};
+    let text = match std::fs::read_to_string(path) {
+        Ok(text) => text,
         Err(e) => {
             eprintln!("octopus: cannot read {}: {e}", path.display());
             return ExitCode::FAILURE;
         }
     };
+    // Parsed in chunks of lines, so that a big log shows its progress.
+    const CHUNK: usize = 4096;
+    let all: Vec<&str> = text.lines().collect();
+    let bar = progress::bar(all.len() as u64, "reading");
+    let (mut lines, mut bad) = (Vec::new(), Vec::new());
+    for (k, chunk) in all.chunks(CHUNK).enumerate() {
+        let (ok, torn) = parse_log(&chunk.join("\n"));
+        lines.extend(ok);
+        bad.extend(torn.into_iter().map(|n| n + k * CHUNK));
+        bar.inc(chunk.len() as u64);
+    }
+    bar.finish_and_clear();
     for n in &bad {
         eprintln!(
             "octopus: {}:{n}: not a results line (torn by a crash?); skipped",
             path.display()
         );
+    }
+    if lines.is_empty() {
+        eprintln!(
+            "octopus: {}: no results lines ({} unreadable line(s)): not a results log of \
+             `octopus serve --evaluate`, or empty",
+            path.display(),
+            bad.len()
+        );
+        return ExitCode::FAILURE;
     }
     let mut out = std::io::stdout().lock();
     if let Err(e) = out.write_all(summarize(&lines).as_bytes()) {
@@ -187,38 +262,28 @@ fn evaluate_seeds(args: &args::SeedsArgs) -> ExitCode {
     }
 }
 
-/// Runs one benchmark of the octopus-bench library.
+/// Runs one benchmark of the octopus-bench library into `--out` (default: a directory in
+/// the system's temporary directory, never the committed `docs/bench`).
 fn bench(args: &args::BenchArgs) -> ExitCode {
-    use octopus_bench::{AccuracyArgs, SpeedArgs, StabilityArgs};
-    let out = &mut std::io::stdout();
-    let result = match args.which {
-        args::BenchKind::Speed => {
-            let a = if args.quick {
-                SpeedArgs::quick()
-            } else {
-                SpeedArgs::default()
-            };
-            octopus_bench::speed(&a, &args.out, out).map(drop)
-        }
-        args::BenchKind::Accuracy => {
-            let a = if args.quick {
-                AccuracyArgs::quick()
-            } else {
-                AccuracyArgs::default()
-            };
-            octopus_bench::accuracy(&a, &args.out, out).map(drop)
-        }
-        args::BenchKind::Stability => {
-            let a = if args.quick {
-                StabilityArgs::quick()
-            } else {
-                StabilityArgs::default()
-            };
-            octopus_bench::stability(&a, &args.out, out).map(drop)
-        }
+    use octopus_bench::{Benchmark, RunOptions};
+    let which = match args.which {
+        args::BenchKind::Speed => Benchmark::Speed,
+        args::BenchKind::Accuracy => Benchmark::Accuracy,
+        args::BenchKind::Stability => Benchmark::Stability,
     };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
+    let dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| std::env::temp_dir().join("octopus-bench"));
+    let options = RunOptions {
+        quick: args.quick,
+        progress: progress::wanted(),
+    };
+    match octopus_bench::run(which, options, &dir, &mut std::io::stdout()) {
+        Ok(()) => {
+            println!("results (CSV, SVG) in {}", dir.display());
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             eprintln!("octopus: {e}");
             ExitCode::FAILURE
@@ -226,136 +291,8 @@ fn bench(args: &args::BenchArgs) -> ExitCode {
     }
 }
 
-/// Runs the server until SIGINT or SIGTERM.
-fn serve(args: ServeArgs) -> ExitCode {
-    if let Err(e) = init_logging(args.log_level.as_deref()) {
-        eprintln!("octopus: {e:#}");
-        return ExitCode::from(2);
-    }
-    let mut config = match args.config() {
-        Ok(config) => config,
-        Err(e) => {
-            eprintln!("octopus: {e}");
-            return ExitCode::from(2);
-        }
-    };
-    if let (Some(suite), Some(results)) = (&args.evaluate, &args.results) {
-        match evaluation(suite, results) {
-            Ok(mode) => config.evaluation = Some(mode),
-            Err(e) => {
-                eprintln!("octopus: {e:#}");
-                return ExitCode::from(2);
-            }
-        }
-    }
-    if let Err(e) = config.validate() {
-        eprintln!("octopus: {e}");
-        return ExitCode::from(2);
-    }
-    if let Some((_, legacy)) = args.legacy() {
-        if let Err(e) = legacy.validate(&config) {
-            eprintln!("octopus: {e}");
-            return ExitCode::from(2);
-        }
-    }
-    let runtime = match tokio::runtime::Runtime::new() {
-        Ok(rt) => rt,
-        Err(e) => {
-            eprintln!("octopus: cannot start the async runtime: {e}");
-            return ExitCode::FAILURE;
-        }
-    };
-    match runtime.block_on(serve_async(&args, config)) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            // A closed stdout (e.g. `octopus serve | head -1`) is not a failure.
-            if let Some(io) = e.downcast_ref::<std::io::Error>() {
-                if io.kind() == std::io::ErrorKind::BrokenPipe {
-                    return ExitCode::SUCCESS;
-                }
-            }
-            eprintln!("octopus: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
-}
-
-async fn serve_async(args: &ServeArgs, config: octopus_server::Config) -> anyhow::Result<()> {
-    // Install the signal handlers before announcing the address: a client
-    // (or test) may signal as soon as it reads the line, and a signal that
-    // arrives before the handler exists would kill the process outright.
-    let shutdown = shutdown_signal().context("cannot install signal handlers")?;
-    let listener = tokio::net::TcpListener::bind((args.bind.as_str(), args.port))
-        .await
-        .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))?;
-    let addr = listener.local_addr()?;
-    let mut options = octopus_server::server::ServeOptions::default();
-    if let Some((port, legacy)) = args.legacy() {
-        let listener = tokio::net::TcpListener::bind((args.bind.as_str(), port))
-            .await
-            .with_context(|| format!("cannot listen on {}:{port} (legacy)", args.bind))?;
-        options.legacy = Some(octopus_server::legacy::LegacyListener {
-            listener,
-            config: legacy,
-        });
-    }
-    // Scripts and tests read the port from this line (`--port 0`), so it
-    // comes first and is flushed at once; the legacy address comes second.
-    {
-        let mut out = std::io::stdout().lock();
-        writeln!(out, "listening on {addr}")?;
-        if let Some(legacy) = &options.legacy {
-            writeln!(out, "legacy listening on {}", legacy.listener.local_addr()?)?;
-        }
-        out.flush()?;
-    }
-    octopus_server::server::run_with(listener, config, shutdown, options).await?;
-    Ok(())
-}
-
-/// Registers SIGINT and SIGTERM now and returns a future that completes on
-/// the first of them.
-#[cfg(unix)]
-fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
-    use tokio::signal::unix::{signal, SignalKind};
-    let mut interrupt = signal(SignalKind::interrupt())?;
-    let mut terminate = signal(SignalKind::terminate())?;
-    Ok(async move {
-        tokio::select! {
-            _ = interrupt.recv() => tracing::info!("received SIGINT"),
-            _ = terminate.recv() => tracing::info!("received SIGTERM"),
-        }
-    })
-}
-
-/// Ctrl-C only where there are no Unix signals.
-#[cfg(not(unix))]
-fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
-    Ok(async {
-        if tokio::signal::ctrl_c().await.is_ok() {
-            tracing::info!("received Ctrl-C");
-        }
-    })
-}
-
-/// Logs to stderr; `--log-level` wins over RUST_LOG, and `info` is the default.
-fn init_logging(level: Option<&str>) -> anyhow::Result<()> {
-    let filter = match level {
-        Some(level) => {
-            EnvFilter::try_new(level).with_context(|| format!("invalid --log-level {level:?}"))?
-        }
-        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
-    };
-    tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        // Colour codes only help a person at a terminal, not a log file.
-        .with_ansi(std::io::stderr().is_terminal())
-        .init();
-    Ok(())
-}
-
-fn io_exit(e: &std::io::Error) -> ExitCode {
+/// Exit code of an I/O error on stdout: a closed pipe is success.
+pub(crate) fn io_exit(e: &std::io::Error) -> ExitCode {
     if e.kind() == std::io::ErrorKind::BrokenPipe {
         ExitCode::SUCCESS
     } else {

@@ -269,11 +269,14 @@ fn help_lists_the_flags_and_scenes_lists_names() {
     assert!(help.contains("7350"));
     let out = octopus().arg("scenes").output().expect("run");
     assert!(out.status.success());
+    // One scene per line: the name, a tab, what it is.
     let names: Vec<String> = String::from_utf8_lossy(&out.stdout)
         .lines()
-        .map(String::from)
+        .map(|l| l.split('\t').next().unwrap_or_default().to_string())
         .collect();
-    assert_eq!(names, octopus_sim::BUILTIN_SCENES);
+    let mut expected: Vec<&str> = octopus_sim::BUILTIN_SCENES.to_vec();
+    expected.push("arm-N");
+    assert_eq!(names, expected);
 }
 
 #[test]
@@ -314,14 +317,16 @@ fn a_bad_suite_is_a_usage_error_and_the_secret_stays_out_of_messages() {
         .output()
         .expect("run");
     assert_eq!(out.status.code(), Some(2));
-    // An empty log has no runs; a missing one is a runtime error.
+    // An empty log has no runs, which is an error with a message (not a silent success);
+    // a missing one is a runtime error too.
     std::fs::write(&log, "").expect("write");
     let out = octopus()
         .args(["evaluate-summary", log_arg])
         .output()
         .expect("run");
-    assert_eq!(out.status.code(), Some(0));
+    assert_eq!(out.status.code(), Some(1));
     assert!(out.stdout.is_empty());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no results lines"));
     let out = octopus()
         .args(["evaluate-summary", dir.join("none").to_str().expect("utf8")])
         .output()

@@ -1,0 +1,141 @@
+//! `octopus serve`: the server until SIGINT or SIGTERM.
+
+use std::io::{IsTerminal, Write};
+use std::process::ExitCode;
+
+use anyhow::Context as _;
+use tracing_subscriber::EnvFilter;
+
+use crate::args::ServeArgs;
+
+/// Runs the server until SIGINT or SIGTERM.
+pub fn serve(args: ServeArgs) -> ExitCode {
+    if let Err(e) = init_logging(args.log_level.as_deref()) {
+        eprintln!("octopus: {e:#}");
+        return ExitCode::from(2);
+    }
+    let mut config = match args.config() {
+        Ok(config) => config,
+        Err(e) => {
+            eprintln!("octopus: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let (Some(suite), Some(results)) = (&args.evaluate, &args.results) {
+        match crate::evaluation(suite, results) {
+            Ok(mode) => config.evaluation = Some(mode),
+            Err(e) => {
+                eprintln!("octopus: {e:#}");
+                return ExitCode::from(2);
+            }
+        }
+    }
+    if let Err(e) = config.validate() {
+        eprintln!("octopus: {e}");
+        return ExitCode::from(2);
+    }
+    for entry in config.scenes.files() {
+        tracing::info!(scene = %entry.name, file = %entry.origin, "scene file registered");
+    }
+    if let Some((_, legacy)) = args.legacy(&config) {
+        if let Err(e) = legacy.validate(&config) {
+            eprintln!("octopus: {e}");
+            return ExitCode::from(2);
+        }
+    }
+    let runtime = match tokio::runtime::Runtime::new() {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("octopus: cannot start the async runtime: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match runtime.block_on(serve_async(&args, config)) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // A closed stdout (e.g. `octopus serve | head -1`) is not a failure.
+            if let Some(io) = e.downcast_ref::<std::io::Error>() {
+                if io.kind() == std::io::ErrorKind::BrokenPipe {
+                    return ExitCode::SUCCESS;
+                }
+            }
+            eprintln!("octopus: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+async fn serve_async(args: &ServeArgs, config: octopus_server::Config) -> anyhow::Result<()> {
+    // Install the signal handlers before announcing the address: a client
+    // (or test) may signal as soon as it reads the line, and a signal that
+    // arrives before the handler exists would kill the process outright.
+    let shutdown = shutdown_signal().context("cannot install signal handlers")?;
+    let listener = tokio::net::TcpListener::bind((args.bind.as_str(), args.port))
+        .await
+        .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))?;
+    let addr = listener.local_addr()?;
+    let mut options = octopus_server::server::ServeOptions::default();
+    if let Some((port, legacy)) = args.legacy(&config) {
+        let listener = tokio::net::TcpListener::bind((args.bind.as_str(), port))
+            .await
+            .with_context(|| format!("cannot listen on {}:{port} (legacy)", args.bind))?;
+        options.legacy = Some(octopus_server::legacy::LegacyListener {
+            listener,
+            config: legacy,
+        });
+    }
+    // Scripts and tests read the port from this line (`--port 0`), so it
+    // comes first and is flushed at once; the legacy address comes second.
+    {
+        let mut out = std::io::stdout().lock();
+        writeln!(out, "listening on {addr}")?;
+        if let Some(legacy) = &options.legacy {
+            writeln!(out, "legacy listening on {}", legacy.listener.local_addr()?)?;
+        }
+        out.flush()?;
+    }
+    octopus_server::server::run_with(listener, config, shutdown, options).await?;
+    Ok(())
+}
+
+/// Registers SIGINT and SIGTERM now and returns a future that completes on
+/// the first of them.
+#[cfg(unix)]
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut interrupt = signal(SignalKind::interrupt())?;
+    let mut terminate = signal(SignalKind::terminate())?;
+    Ok(async move {
+        tokio::select! {
+            _ = interrupt.recv() => tracing::info!("received SIGINT"),
+            _ = terminate.recv() => tracing::info!("received SIGTERM"),
+        }
+    })
+}
+
+/// Ctrl-C only where there are no Unix signals.
+#[cfg(not(unix))]
+fn shutdown_signal() -> std::io::Result<impl std::future::Future<Output = ()>> {
+    Ok(async {
+        if tokio::signal::ctrl_c().await.is_ok() {
+            tracing::info!("received Ctrl-C");
+        }
+    })
+}
+
+/// Logs to stderr; `--log-level` wins over RUST_LOG, and `info` is the default.
+fn init_logging(level: Option<&str>) -> anyhow::Result<()> {
+    let filter = match level {
+        Some(level) => {
+            EnvFilter::try_new(level).with_context(|| format!("invalid --log-level {level:?}"))?
+        }
+        None => EnvFilter::try_from_default_env().unwrap_or_else(|_| EnvFilter::new("info")),
+    };
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        // Colour codes only help a person at a terminal, not a log file.
+        .with_ansi(std::io::stderr().is_terminal())
+        .init();
+    Ok(())
+}
