@@ -26,6 +26,12 @@ use clap::Parser;
 use std::io::Write;
 use std::process::ExitCode;
 
+// NOTE: mimalloc returns freed memory to the system promptly; with glibc's allocator a
+// server that had served a big batch stayed at its peak resident size after the session
+// closed (the memory budget counts what sessions hold, so the process should too).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match cli.command {

@@ -7,6 +7,7 @@
 //! [`Request::parse`].
 
 use crate::command::Command;
+use crate::encoding::{Encoding, Observation, Observations};
 use crate::error::{ErrorCode, ProtoError};
 use crate::limits::MAX_ID_BYTES;
 use octopus_sim::{EnvSpec, EnvState, ResetInfo, ResetOptions, StepInfo};
@@ -36,6 +37,9 @@ pub const CAPABILITIES: &[&str] = &[
     "spec",
     "pipelining",
     "batch",
+    "encoding",
+    "same_step_autoreset",
+    "partial_reset",
 ];
 
 /// The capability a server started with `--record-dir` adds to [`CAPABILITIES`]
@@ -212,12 +216,14 @@ pub(crate) fn json_kind(v: &Value) -> &'static str {
 }
 
 /// Deserializes a command's `data` into its type, mapping serde's message
-/// (which names the unknown or mistyped field) to `bad_request`.
-pub(crate) fn parse_data<T: serde::de::DeserializeOwned>(
+/// (which names the unknown or mistyped field) to `bad_request`. Read
+/// through [`crate::strict`]: wherever the protocol documents an object, an
+/// array is refused, at every level.
+pub(crate) fn parse_data<T: serde::de::DeserializeOwned + Serialize>(
     command: &str,
     data: Map<String, Value>,
 ) -> Result<T, ProtoError> {
-    serde_json::from_value(Value::Object(data))
+    crate::strict::from_value(&Value::Object(data))
         .map_err(|e| ProtoError::bad_request(format!("invalid `{command}` data: {e}")))
 }
 
@@ -318,6 +324,10 @@ pub struct MakeRequest {
     /// How a batch restarts finished episodes; only with `count`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub autoreset: Option<AutoresetMode>,
+    /// How observations (and base64 actions) are encoded (PROTOCOL.md
+    /// 4.12); `None` = JSON arrays.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<Encoding>,
 }
 
 /// How a batch restarts environments whose episode ended.
@@ -332,6 +342,11 @@ pub enum AutoresetMode {
     /// No automatic reset: stepping a finished environment is
     /// `episode_over` until the batch is reset.
     Disabled,
+    /// SB3's and EnvPool's convention (Gymnasium's `SAME_STEP`): the step
+    /// that ends an environment's episode also resets it; its reply carries
+    /// the new episode's first observation, and the ending step's
+    /// observation in the info's `final_observation`.
+    SameStep,
 }
 
 /// A reset seed: any integer in 0 ..= 2^64 - 1, written as a JSON integer
@@ -368,6 +383,10 @@ pub struct ResetRequest {
     /// Reset options of the simulation.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub options: Option<ResetOptions>,
+    /// A batch only: reset just the environments whose entry is `true`
+    /// (PROTOCOL.md 4.10); `None` = all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mask: Option<Vec<bool>>,
 }
 
 /// `reset` request data of a batch that gives one seed per environment
@@ -381,17 +400,73 @@ pub struct BatchResetRequest {
     /// Reset options, the same for every environment.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub options: Option<ResetOptions>,
+    /// Reset just the environments whose entry is `true`; `None` = all.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mask: Option<Vec<bool>>,
 }
 
 /// `step` request data of a batch (a request with `actions`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct BatchStepRequest {
-    /// One action per environment, each an array of numbers.
+    /// One action per environment (arrays of numbers), or one base64
+    /// string of N×A packed values.
     ///
     /// Raw JSON, as in [`StepRequest`], so that every defect is a
     /// `bad_action` naming the environment and the element.
-    pub actions: Vec<Value>,
+    pub actions: BatchActions,
+}
+
+/// The `actions` of a batch `step` as sent.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum BatchActions {
+    /// One JSON value per environment, each to be an array of numbers.
+    Arrays(Vec<Value>),
+    /// Base64 of N×A packed floats (PROTOCOL.md 4.12), row-major.
+    Base64(String),
+}
+
+impl<'de> Deserialize<'de> for BatchActions {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        match Value::deserialize(d)? {
+            Value::Array(values) => Ok(BatchActions::Arrays(values)),
+            Value::String(text) => Ok(BatchActions::Base64(text)),
+            other => Err(serde::de::Error::custom(format!(
+                "`actions` must be an array of actions or a base64 string, got {}",
+                json_kind(&other)
+            ))),
+        }
+    }
+}
+
+/// The `action` of a `step` as sent.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum ActionData {
+    /// JSON values, each to be a number.
+    Array(Vec<Value>),
+    /// Base64 of A packed floats (PROTOCOL.md 4.12).
+    Base64(String),
+}
+
+impl From<Vec<Value>> for ActionData {
+    fn from(values: Vec<Value>) -> ActionData {
+        ActionData::Array(values)
+    }
+}
+
+impl<'de> Deserialize<'de> for ActionData {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        match Value::deserialize(d)? {
+            Value::Array(values) => Ok(ActionData::Array(values)),
+            Value::String(text) => Ok(ActionData::Base64(text)),
+            other => Err(serde::de::Error::custom(format!(
+                "`action` must be an array of numbers or a base64 string, got {}",
+                json_kind(&other)
+            ))),
+        }
+    }
 }
 
 /// `step` request data.
@@ -402,8 +477,8 @@ pub struct StepRequest {
     ///
     /// Kept as raw JSON values so that a `null` or a string element is a
     /// `bad_action` naming its index (checked in `command::step`) rather than
-    /// a generic deserialization error.
-    pub action: Vec<Value>,
+    /// a generic deserialization error; or a base64 string (PROTOCOL.md 4.12).
+    pub action: ActionData,
 }
 
 /// `set_state` request data.
@@ -430,7 +505,8 @@ fn state_with_string_seed<S: Serializer>(state: &EnvState, s: S) -> Result<S::Ok
 }
 
 /// Reads a state whose `seed` is a decimal string (as `get_state` writes it)
-/// or an integer.
+/// or an integer. The rest is read through [`crate::strict`], as the request
+/// around it: a state (or any object in it) sent as an array is refused.
 fn state_with_any_seed<'de, D: serde::Deserializer<'de>>(d: D) -> Result<EnvState, D::Error> {
     let mut v = Value::deserialize(d)?;
     if let Some(seed) = v.get_mut("seed") {
@@ -444,7 +520,7 @@ fn state_with_any_seed<'de, D: serde::Deserializer<'de>>(d: D) -> Result<EnvStat
             *seed = Value::from(n);
         }
     }
-    serde_json::from_value(v).map_err(serde::de::Error::custom)
+    crate::strict::from_member(&v, "state").map_err(serde::de::Error::custom)
 }
 
 /// The limits object of the `hello` reply.
@@ -492,13 +568,16 @@ pub struct HelloReply {
 pub struct SpecReply {
     /// The environment's spec; unbounded limits serialize as `null`.
     pub spec: EnvSpec,
+    /// The session's encoding, echoed by a `make` that named one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<Encoding>,
 }
 
 /// `reset` reply data.
 #[derive(Debug, Clone, Serialize)]
 pub struct ResetReply {
     /// The first observation.
-    pub observation: Vec<f64>,
+    pub observation: Observation,
     /// Seed and episode number.
     pub info: ResetInfo,
     /// Name of the file this episode is recorded to (in the server's record
@@ -514,7 +593,7 @@ pub struct ResetReply {
 #[derive(Debug, Clone, Serialize)]
 pub struct StepReply {
     /// The observation after the action.
-    pub observation: Vec<f64>,
+    pub observation: Observation,
     /// The reward; a non-finite reward is written as `null`.
     #[serde(serialize_with = "finite_or_null")]
     pub reward: f64,
@@ -533,7 +612,7 @@ pub struct StepReply {
 #[derive(Debug, Clone, Serialize)]
 pub struct ObserveReply {
     /// The current observation.
-    pub observation: Vec<f64>,
+    pub observation: Observation,
 }
 
 /// `make` and `spec` reply data of a batch.
@@ -545,15 +624,20 @@ pub struct BatchSpecReply {
     pub count: usize,
     /// The batch's autoreset mode.
     pub autoreset: AutoresetMode,
+    /// The session's encoding, echoed by a `make` that named one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub encoding: Option<Encoding>,
 }
 
 /// `reset` reply data of a batch: element `i` belongs to environment `i`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchResetReply {
-    /// The first observation of each environment.
-    pub observations: Vec<Vec<f64>>,
-    /// Seed and episode number of each environment.
-    pub infos: Vec<ResetInfo>,
+    /// The observation of each environment: the first of its new episode,
+    /// or its current one when a `mask` left it alone.
+    pub observations: Observations,
+    /// Seed and episode number of each environment; `None` (`null`) for an
+    /// environment a `mask` did not reset.
+    pub infos: Vec<Option<ResetInfo>>,
 }
 
 /// Per-environment `info` of a batched `step`.
@@ -564,21 +648,28 @@ pub struct BatchStepInfo {
     #[serde(flatten)]
     pub step: StepInfo,
     /// `null` when the environment stepped; the seed and episode of the new
-    /// episode when this step reset it (`next_step` autoreset).
+    /// episode when this step reset it (`next_step` autoreset) or reset it
+    /// after its episode ended (`same_step`).
     pub autoreset: Option<ResetInfo>,
+    /// `same_step` only, when this step ended the episode: the observation
+    /// the ending step produced (the reply's observation is the new
+    /// episode's first).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_observation: Option<Observation>,
 }
 
 /// `step` reply data of a batch: element `i` belongs to environment `i`.
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchStepReply {
-    /// Observations after the step (or the reset), each already written as
-    /// a JSON array of numbers (see [`encode_observation`]).
+    /// Observations after the step (or the reset): each already written as
+    /// a JSON array of numbers (see [`encode_observation`]), or one base64
+    /// string of all of them in a packed encoding.
     ///
-    /// NOTE: written by each environment's worker while the batch steps in
-    /// parallel; serialising 64 observations here, on one thread after the
+    /// NOTE: JSON arrays are written by each environment's worker while the
+    /// batch steps in parallel; serialising 64 observations here, on one thread after the
     /// step, took about a tenth of a round trip and capped the speed-up of a
     /// second simulation thread (BENCHMARKS.md, "Batched stepping").
-    pub observations: Vec<Box<RawValue>>,
+    pub observations: Observations,
     /// Rewards; 0 for an environment reset by this step; non-finite as `null`.
     #[serde(serialize_with = "all_finite_or_null")]
     pub rewards: Vec<f64>,
@@ -594,7 +685,7 @@ pub struct BatchStepReply {
 #[derive(Debug, Clone, Serialize)]
 pub struct BatchObserveReply {
     /// The current observation of each environment.
-    pub observations: Vec<Vec<f64>>,
+    pub observations: Observations,
 }
 
 /// `get_state` reply data.
@@ -871,6 +962,21 @@ impl Reply {
         })
     }
 
+    /// Whether serializing the reply is work worth taking off the connection's task (the
+    /// replies of batches of more than a few environments).
+    pub fn is_large(&self) -> bool {
+        const SMALL_BATCH: usize = 8;
+        match self {
+            Reply::Ok(ok) => match &ok.body {
+                ReplyBody::BatchStep(r) => r.rewards.len() > SMALL_BATCH,
+                ReplyBody::BatchReset(r) => r.infos.len() > SMALL_BATCH,
+                ReplyBody::BatchObserve(_) => true,
+                _ => false,
+            },
+            Reply::Err(_) => false,
+        }
+    }
+
     /// Serializes the reply as one line without the terminating `\n`.
     ///
     /// NOTE: this is where the "no non-finite number on the wire" rule is
@@ -909,8 +1015,7 @@ fn finite_or_null<S: Serializer>(v: &f64, s: S) -> Result<S::Ok, S::Error> {
 /// writes a `Vec<f64>` (a non-finite value, which the simulation never
 /// produces, as `null`).
 pub fn encode_observation(observation: &[f64]) -> Result<Box<RawValue>, ProtoError> {
-    serde_json::value::to_raw_value(observation)
-        .map_err(|e| ProtoError::internal(format!("cannot serialize an observation: {e}")))
+    crate::encoding::json_array(observation)
 }
 
 /// [`finite_or_null`] for every element.
@@ -1094,7 +1199,7 @@ mod tests {
         let line = Reply::ok(
             None,
             ReplyBody::Observe(ObserveReply {
-                observation: vec![1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY],
+                observation: vec![1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY].into(),
             }),
         )
         .to_line();

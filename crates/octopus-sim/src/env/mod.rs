@@ -12,10 +12,11 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::dynamics::Dynamics;
 use crate::error::{EnvError, SceneError};
-use crate::integrators::{Integrator, Stepper};
+use crate::integrators::{ActionProgress, Integrator, Stepper};
 use crate::math::{v2, Vec2};
 use crate::scene::{OffsetBox, Scene, TaskSpec};
 use crate::task::{quad_contains, FoodTracker, TargetTracker, Tracker};
+use std::sync::Arc;
 
 /// An octopus arm environment built from one scene.
 ///
@@ -31,14 +32,20 @@ use crate::task::{quad_contains, FoodTracker, TargetTracker, Tracker};
 /// ```
 #[derive(Debug, Clone)]
 pub struct Env {
-    scene: Scene,
-    spec: EnvSpec,
+    // NOTE: the scene and the spec (with a name per observation element) are shared, not
+    // copied, by the clones a batch is made of: for a long arm they are a third of an env.
+    scene: Arc<Scene>,
+    spec: Arc<EnvSpec>,
     dynamics: Dynamics,
     stepper: Stepper,
     /// The current state (= observation).
     y: Vec<f64>,
     /// The state before the current step, restored on divergence.
     y_prev: Vec<f64>,
+    /// The activations before the current step, restored when a step is abandoned.
+    activation_prev: Vec<f64>,
+    /// The step under way between [`Env::begin_step`] and its completion.
+    pending: Option<ActionProgress>,
     /// The scene's initial state, before any per-reset randomisation.
     initial: Vec<f64>,
     tracker: Tracker,
@@ -88,17 +95,19 @@ impl Env {
             }
             TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
         };
-        let spec = EnvSpec::new(&scene, &layout);
+        let spec = Arc::new(EnvSpec::new(&scene, &layout));
         let stepper = Stepper::new(&scene.integrator, layout.state_len());
         Ok(Env {
             spec,
             stepper,
             y: initial.clone(),
             y_prev: initial.clone(),
+            activation_prev: dynamics.activation.clone(),
+            pending: None,
             initial,
             tracker,
             dynamics,
-            scene,
+            scene: Arc::new(scene),
             status: EpisodeStatus::NotStarted,
             elapsed: 0,
             seed: 0,
@@ -149,26 +158,33 @@ impl Env {
         options: &ResetOptions,
     ) -> Result<ResetInfo, EnvError> {
         self.check_options(options)?;
-        match seed {
-            Some(s) => {
-                self.seed = s;
-                self.episode = 0;
-            }
-            None if self.has_reset => self.episode += 1,
-            None => {}
-        }
-        self.has_reset = true;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(self.episode);
+        // NOTE: nothing of the env changes until the new episode's state is known to fit the
+        // observation bounds: the seed, the counter and the state are computed first and
+        // committed at the end, so a refused reset leaves the env as it was.
+        let (seed, episode) = match seed {
+            Some(s) => (s, 0),
+            None if self.has_reset => (self.seed, self.episode + 1),
+            None => (self.seed, self.episode),
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(episode);
         let rand = self.scene.randomize;
         let drawn_angle = rand.base_angle.map(|[lo, hi]| uniform(&mut rng, lo, hi));
         let angle = options.base_angle.or(drawn_angle).unwrap_or(0.0);
 
-        self.y.copy_from_slice(&self.initial);
-        self.rotate_arm(angle);
+        // A copy, not `y_prev`: that holds the state before an action in progress, which a
+        // refused reset must leave as it was.
+        let mut y = self.initial.clone();
+        rotate_arm(
+            &mut y,
+            self.dynamics.base.center,
+            self.dynamics.layout.compartments,
+            angle,
+        );
         let layout = self.dynamics.layout;
-        match &mut self.tracker {
-            Tracker::Food(t) => {
+        let mut targets = None;
+        match &self.tracker {
+            Tracker::Food(_) => {
                 let TaskSpec::Food(task) = &self.scene.task else {
                     unreachable!("tracker follows the task")
                 };
@@ -176,10 +192,9 @@ impl Env {
                     let drawn = offset(&mut rng, rand.food_offset, food.position);
                     let p = options.food_positions.as_ref().map_or(drawn, |ps| ps[k]);
                     let o = layout.food_offset(k);
-                    self.y[o] = p[0];
-                    self.y[o + 1] = p[1];
+                    y[o] = p[0];
+                    y[o + 1] = p[1];
                 }
-                t.reset();
             }
             Tracker::Target(t) => {
                 let drawn: Vec<[f64; 2]> = t
@@ -187,10 +202,19 @@ impl Env {
                     .iter()
                     .map(|p| offset(&mut rng, rand.target_offset, *p))
                     .collect();
-                let positions = options.target_positions.as_ref().unwrap_or(&drawn);
-                t.reset(positions);
+                targets = Some(options.target_positions.clone().unwrap_or(drawn));
             }
         }
+        self.check_bounds(&y, targets.as_deref(), options)?;
+        self.pending = None;
+        self.y = y;
+        match &mut self.tracker {
+            Tracker::Food(t) => t.reset(),
+            Tracker::Target(t) => t.reset(targets.as_deref().unwrap_or_default()),
+        }
+        self.seed = seed;
+        self.episode = episode;
+        self.has_reset = true;
         self.dynamics.bodies.active.fill(true);
         self.dynamics.activation.fill(0.0);
         self.elapsed = 0;
@@ -199,6 +223,73 @@ impl Env {
             seed: self.seed,
             episode: self.episode,
         })
+    }
+
+    /// Refuses a reset whose state would put a value outside the declared observation bounds
+    /// (the scene's `divergence_bound`) on the wire; targets are held to them too, as they may
+    /// become part of the observation. The scene's own draws are checked by scene validation,
+    /// so a refusal names the option responsible.
+    fn check_bounds(
+        &self,
+        y: &[f64],
+        targets: Option<&[[f64; 2]]>,
+        o: &ResetOptions,
+    ) -> Result<(), EnvError> {
+        let bound = self.scene.divergence_bound;
+        let outside = |v: f64| !v.is_finite() || v.abs() > bound;
+        let refuse = |field: &str, what: String| EnvError::InvalidOptions {
+            field: field.to_string(),
+            reason: format!(
+                "{what} lies outside the observation bounds [-{bound:?}, {bound:?}] (the scene's \
+                 divergence_bound)"
+            ),
+        };
+        let layout = self.dynamics.layout;
+        if let Some(i) = y.iter().position(|&v| outside(v)) {
+            let food = (0..layout.food).find(|&k| {
+                let at = layout.food_offset(k);
+                (at..at + 4).contains(&i)
+            });
+            return Err(match (food, o.base_angle, &o.food_positions) {
+                (Some(k), _, Some(ps)) => refuse(
+                    "food_positions",
+                    format!("position {k} = [{:?}, {:?}]", ps[k][0], ps[k][1]),
+                ),
+                (None, Some(a), _) if i == 0 => refuse(
+                    "base_angle",
+                    format!("{a:?} turns the base angle to {:?}, which", y[0]),
+                ),
+                (None, Some(a), _) => refuse(
+                    "base_angle",
+                    format!(
+                        "{a:?} turns the arm until observation value {i} = {:?}, which",
+                        y[i]
+                    ),
+                ),
+                _ => refuse(
+                    "(scene)",
+                    format!(
+                        "the scene's own reset puts observation value {i} at {:?}, which",
+                        y[i]
+                    ),
+                ),
+            });
+        }
+        if let Some(ts) = targets {
+            if let Some(k) = ts.iter().position(|p| outside(p[0]) || outside(p[1])) {
+                let field = if o.target_positions.is_some() {
+                    "target_positions"
+                } else {
+                    "(scene)"
+                };
+                let p = ts[k];
+                return Err(refuse(
+                    field,
+                    format!("position {k} = [{:?}, {:?}]", p[0], p[1]),
+                ));
+            }
+        }
+        Ok(())
     }
 
     fn check_options(&self, o: &ResetOptions) -> Result<(), EnvError> {
@@ -238,23 +329,6 @@ impl Env {
         Ok(())
     }
 
-    /// Turns the arm (not the food) rigidly by `angle` about the base centre.
-    fn rotate_arm(&mut self, angle: f64) {
-        if angle == 0.0 {
-            return;
-        }
-        let (s, c) = angle.sin_cos();
-        let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
-        let center = self.dynamics.base.center;
-        self.y[0] += angle;
-        for slot in 0..2 * self.dynamics.layout.compartments {
-            let o = 2 + 4 * slot;
-            let p = center + rot(Vec2::new(self.y[o], self.y[o + 1]) - center);
-            let v = rot(Vec2::new(self.y[o + 2], self.y[o + 3]));
-            self.y[o..o + 4].copy_from_slice(&[p.x, p.y, v.x, v.y]);
-        }
-    }
-
     fn check_action(&self, action: &[f64]) -> Result<(), EnvError> {
         let expected = self.dynamics.activation.len();
         if action.len() != expected {
@@ -277,17 +351,99 @@ impl Env {
     /// Applies one action (`[dorsal, transversal, ventral]` per compartment, base to tip, each
     /// in `[0, 1]`) for `steps_per_action` integrator steps, then checks the task once.
     pub fn step(&mut self, action: &[f64]) -> Result<StepOutcome, EnvError> {
+        self.begin_step(action)?;
+        loop {
+            if let Some(outcome) = self.continue_step(u32::MAX)? {
+                return Ok(outcome);
+            }
+        }
+    }
+
+    /// Starts a step that [`Env::continue_step`] then advances in slices, so that a caller
+    /// can bound how long it computes at a time (and stop between slices with
+    /// [`Env::abandon_step`]). The checks are those of [`Env::step`]; on error nothing
+    /// changes. Stepping in slices gives bit for bit what [`Env::step`] gives.
+    ///
+    /// While the step is under way the state is between two actions: [`Env::observation`]
+    /// and [`Env::state`] show it, and should not be used until the step completes.
+    /// [`Env::reset`] and [`Env::set_state`] discard a step under way.
+    pub fn begin_step(&mut self, action: &[f64]) -> Result<(), EnvError> {
+        if self.pending.is_some() {
+            return Err(EnvError::StepUnderWay);
+        }
         match self.status {
             EpisodeStatus::NotStarted => return Err(EnvError::NoEpisode),
             EpisodeStatus::Over => return Err(EnvError::EpisodeOver),
             EpisodeStatus::Running => {}
         }
         self.check_action(action)?;
+        self.activation_prev
+            .copy_from_slice(&self.dynamics.activation);
         self.dynamics.activation.copy_from_slice(action);
         self.y_prev.copy_from_slice(&self.y);
+        self.pending = Some(ActionProgress::default());
+        Ok(())
+    }
+
+    /// Advances the step under way by at most `budget` integrator steps (at least one; for an
+    /// adaptive integrator, attempted steps). Returns the outcome once the action is
+    /// complete, `None` while more is left.
+    pub fn continue_step(&mut self, budget: u32) -> Result<Option<StepOutcome>, EnvError> {
+        let Some(progress) = self.pending.as_mut() else {
+            return Err(EnvError::NoStepUnderWay);
+        };
         let i = self.scene.integrator;
-        self.stepper
-            .advance(&mut self.dynamics, &mut self.y, i.step, i.steps_per_action);
+        let done = self.stepper.advance_slice(
+            &mut self.dynamics,
+            &mut self.y,
+            i.step,
+            i.steps_per_action,
+            progress,
+            budget,
+        );
+        if !done {
+            return Ok(None);
+        }
+        self.pending = None;
+        Ok(Some(self.finish_step()))
+    }
+
+    /// Integrator steps the step under way has taken so far (`None` when there is none).
+    pub fn step_progress(&self) -> Option<u32> {
+        self.pending.map(|p| p.steps_taken)
+    }
+
+    /// Gives up the step under way: the state and the activations are those from before
+    /// the step, and the episode is over (call [`Env::reset`]). Returns false when no step
+    /// was under way.
+    ///
+    /// NOTE: the episode ends because solver state that is not part of [`EnvState`] (the
+    /// repulsion's sort order, an adaptive integrator's step size) has moved with the
+    /// abandoned work, so carrying on would not reproduce an uninterrupted run.
+    pub fn abandon_step(&mut self) -> bool {
+        if self.pending.take().is_none() {
+            return false;
+        }
+        self.y.copy_from_slice(&self.y_prev);
+        self.dynamics
+            .activation
+            .copy_from_slice(&self.activation_prev);
+        self.status = EpisodeStatus::Over;
+        true
+    }
+
+    /// Ends the episode now, as a caller that gives up on it does (e.g. a batch whose step was
+    /// cut off part-way): a step under way is abandoned, and the env waits for
+    /// [`Env::reset`]. Does nothing before the first reset.
+    pub fn end_episode(&mut self) {
+        self.abandon_step();
+        if self.status == EpisodeStatus::Running {
+            self.status = EpisodeStatus::Over;
+        }
+    }
+
+    /// The end of a step: divergence, the task, the time limit.
+    fn finish_step(&mut self) -> StepOutcome {
         self.elapsed += 1;
         let mut info = StepInfo {
             elapsed_steps: self.elapsed,
@@ -301,12 +457,12 @@ impl Env {
             self.y.copy_from_slice(&self.y_prev);
             self.status = EpisodeStatus::Over;
             info.reason = Some(EndReason::Diverged);
-            return Ok(StepOutcome {
+            return StepOutcome {
                 reward: step_reward,
                 terminated: true,
                 truncated: false,
                 info,
-            });
+            };
         }
         let (achieved, done) = self.check_task(&mut info);
         let terminated = done;
@@ -319,12 +475,12 @@ impl Env {
                 (_, false) => EndReason::TimeLimit,
             });
         }
-        Ok(StepOutcome {
+        StepOutcome {
             reward: achieved.unwrap_or(step_reward),
             terminated,
             truncated,
             info,
-        })
+        }
     }
 
     fn diverged(&self) -> bool {
@@ -382,6 +538,22 @@ impl Env {
                 (reward, t.done())
             }
         }
+    }
+}
+
+/// Turns the arm (not the food) of state `y` rigidly by `angle` about the base centre.
+fn rotate_arm(y: &mut [f64], center: Vec2, compartments: usize, angle: f64) {
+    if angle == 0.0 {
+        return;
+    }
+    let (s, c) = angle.sin_cos();
+    let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
+    y[0] += angle;
+    for slot in 0..2 * compartments {
+        let o = 2 + 4 * slot;
+        let p = center + rot(Vec2::new(y[o], y[o + 1]) - center);
+        let v = rot(Vec2::new(y[o + 2], y[o + 3]));
+        y[o..o + 4].copy_from_slice(&[p.x, p.y, v.x, v.y]);
     }
 }
 

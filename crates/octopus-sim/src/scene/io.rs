@@ -82,12 +82,20 @@ impl Scene {
     /// is 1000.
     pub fn from_json_value(v: serde_json::Value) -> Result<Scene, SceneError> {
         let scene: Scene =
-            serde_json::from_value(normalized(v)).map_err(|e| SceneError::Parse {
+            serde_json::from_value(Scene::normalize_json(v)).map_err(|e| SceneError::Parse {
                 format: "json",
                 message: e.to_string(),
             })?;
         scene.validate()?;
         Ok(scene)
+    }
+
+    /// `v` as [`from_json_value`](Self::from_json_value) reads it: object members that are
+    /// `null` removed and integral floats written as integers, at any depth. For a caller that
+    /// reads the scene with its own deserializer (the server's strict one) but must agree with
+    /// this crate on what `null` and `1000.0` mean.
+    pub fn normalize_json(v: serde_json::Value) -> serde_json::Value {
+        normalized(v)
     }
 
     /// Parses and validates a TOML scene.

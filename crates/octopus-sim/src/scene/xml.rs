@@ -84,13 +84,10 @@ impl Element {
         let Some(v) = self.attr(attr) else {
             return Ok(None);
         };
-        match v.split_whitespace().collect::<Vec<_>>().as_slice() {
-            [x, y] => {
-                if let (Some(x), Some(y)) = (parse_number(x), parse_number(y)) {
-                    return Ok(Some([x, y]));
-                }
+        if let [x, y] = v.split_whitespace().collect::<Vec<_>>().as_slice() {
+            if let (Some(x), Some(y)) = (parse_number(x), parse_number(y)) {
+                return Ok(Some([x, y]));
             }
-            _ => {}
         }
         Err(self.error(format!(
             "<{}> attribute {attr} = {v:?} is not two numbers",
