@@ -146,21 +146,24 @@ async fn a_client_that_leaves_mid_step_frees_its_slot() {
     tokio::time::sleep(Duration::from_millis(100)).await;
     drop(c);
     // The only slot is free again long before that step could have finished: a new client
-    // is served (a busy reply would be an error).
+    // is served. The probe that finds the slot free makes its environment on it, as a second
+    // connection could race the probe's own slot being freed.
     let addr = server.addr;
-    eventually("the slot is free", || async move {
+    eventually("the slot is free and serves a make", || async move {
         let mut c = Client::connect(addr).await;
-        let reply = c
+        let hello = c
             .request(json!({"id": 1, "type": "hello", "data": {"protocol": 1}}))
             .await;
-        reply.get("error").is_none()
+        if hello.get("error").is_some() {
+            return false;
+        }
+        let reply = c
+            .request(json!({"id": 2, "type": "make", "data": {"scene": "food"}}))
+            .await;
+        ok_data(&reply, "make");
+        true
     })
     .await;
-    let mut c = server.connect().await;
-    let reply = c
-        .request(json!({"id": 1, "type": "make", "data": {"scene": "food"}}))
-        .await;
-    ok_data(&reply, "make");
     server.shutdown().await;
 }
 
