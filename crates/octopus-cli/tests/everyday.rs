@@ -433,3 +433,139 @@ fn a_bad_scene_file_stops_serve_at_startup_naming_it() {
     assert_eq!(out.status.code(), Some(2));
     assert!(text(&out.stderr).contains("/nonexistent/s.toml"));
 }
+
+/// A deterministic action of `n` values in [0, 1] for step `t`.
+fn wave_action(t: usize, n: usize) -> Vec<f64> {
+    (0..n)
+        .map(|i| ((i * 7 + t * 3) % 17) as f64 / 16.0)
+        .collect()
+}
+
+/// The 2006 text protocol over one connection: each token on its own line.
+struct Legacy {
+    r: BufReader<TcpStream>,
+    w: TcpStream,
+}
+
+impl Legacy {
+    fn connect(addr: &str) -> Legacy {
+        let s = TcpStream::connect(addr).expect("connect to the legacy port");
+        s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
+        Legacy {
+            r: BufReader::new(s.try_clone().unwrap()),
+            w: s,
+        }
+    }
+
+    fn send(&mut self, tokens: &[String]) {
+        let text: String = tokens.iter().map(|t| format!("{t}\n")).collect();
+        self.w.write_all(text.as_bytes()).unwrap();
+    }
+
+    fn token(&mut self) -> String {
+        let mut line = String::new();
+        self.r.read_line(&mut line).unwrap();
+        assert!(
+            line.ends_with('\n'),
+            "the legacy port closed the connection"
+        );
+        line.trim_end().to_string()
+    }
+
+    fn number(&mut self) -> f64 {
+        let t = self.token();
+        t.parse()
+            .unwrap_or_else(|_| panic!("number expected, got {t:?}"))
+    }
+
+    /// A terminal flag and a state, as START and the end of STEP send them.
+    fn terminal_and_state(&mut self) -> (bool, Vec<f64>) {
+        let terminal = self.token() == "1";
+        let n: usize = self.token().parse().unwrap();
+        (terminal, (0..n).map(|_| self.number()).collect())
+    }
+}
+
+/// The bits of a JSON array of numbers (bit for bit, -0.0 apart from 0.0).
+fn bits(v: &Value) -> Vec<u64> {
+    v.as_array()
+        .expect("an array")
+        .iter()
+        .map(|x| x.as_f64().expect("a number").to_bits())
+        .collect()
+}
+
+#[test]
+fn a_2006_file_steps_identically_by_name_inline_and_on_the_legacy_port() {
+    // A file no built-in matches (the target arm turned by -30 degrees), served as the
+    // default scene and on the legacy port; clients name it, never its path.
+    let file = xml("reach-m30.xml");
+    let served = Served::start(&[
+        "--scene",
+        &file,
+        "--legacy-port",
+        "0",
+        "--legacy-scene",
+        &file,
+    ]);
+    let inline = octopus(&["convert", &file, "--to", "json", "--variant", "legacy"]);
+    assert!(inline.status.success(), "{}", text(&inline.stderr));
+    let inline: Value = serde_json::from_slice(&inline.stdout).unwrap();
+    const STEPS: usize = 40;
+    let n_action = 30;
+
+    let episode = |scene: Value| -> Vec<(Vec<u64>, f64, bool)> {
+        let mut lines = vec![
+            json!({"type": "make", "data": {"scene": scene}}),
+            json!({"type": "reset", "data": {"seed": 0}}),
+        ];
+        lines.extend(
+            (0..STEPS)
+                .map(|t| json!({"type": "step", "data": {"action": wave_action(t, n_action)}})),
+        );
+        let replies = served.request(&lines);
+        for r in &replies {
+            assert!(r.get("error").is_none(), "{r}");
+        }
+        assert_eq!(replies[0]["data"]["spec"]["variant"], "legacy");
+        let mut out = vec![(bits(&replies[1]["data"]["observation"]), 0.0, false)];
+        out.extend(replies[2..].iter().map(|r| {
+            let d = &r["data"];
+            (
+                bits(&d["observation"]),
+                d["reward"].as_f64().unwrap(),
+                d["terminated"].as_bool().unwrap() || d["truncated"].as_bool().unwrap(),
+            )
+        }));
+        out
+    };
+    let by_name = episode(json!("legacy-reach-m30"));
+    let made_inline = episode(inline);
+    assert_eq!(by_name, made_inline);
+    // The arm moves, so the comparison compares something.
+    assert_ne!(by_name[0].0, by_name[STEPS].0);
+
+    let mut legacy = Legacy::connect(served.legacy.as_deref().unwrap());
+    legacy.send(&["GET_TASK".into()]);
+    assert_eq!(
+        (legacy.token(), legacy.token()),
+        ("82".to_string(), n_action.to_string())
+    );
+    legacy.send(&["START".into()]);
+    let (terminal, state) = legacy.terminal_and_state();
+    assert!(!terminal);
+    let mut on_legacy = vec![(state.iter().map(|x| x.to_bits()).collect(), 0.0, false)];
+    for t in 0..STEPS {
+        let mut tokens = vec!["STEP".to_string(), n_action.to_string()];
+        tokens.extend(wave_action(t, n_action).iter().map(|a| format!("{a:?}")));
+        legacy.send(&tokens);
+        let reward = legacy.number();
+        let (terminal, state) = legacy.terminal_and_state();
+        on_legacy.push((
+            state.iter().map(|x| x.to_bits()).collect(),
+            reward,
+            terminal,
+        ));
+    }
+    assert_eq!(on_legacy, by_name);
+}
