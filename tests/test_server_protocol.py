@@ -347,7 +347,7 @@ def test_clamp_actions_clamps_to_the_unit_interval(server):
         assert info.value.code == "bad_action"
 
 
-def test_scenes_subcommand_lists_builtins():
+def test_scenes_subcommand_lists_builtins_and_the_generated_family():
     import subprocess
 
     from octopus_harness import octopus_bin
@@ -356,4 +356,5 @@ def test_scenes_subcommand_lists_builtins():
     if not binary.is_file():
         pytest.fail(f"octopus binary missing at {binary}; run `cargo build --release -p octopus-cli`", pytrace=False)
     out = subprocess.run([str(binary), "scenes"], capture_output=True, text=True, timeout=30, check=True)
-    assert out.stdout.split() == ["food", "target", "legacy-food", "legacy-target"]
+    names = [line.split("\t")[0] for line in out.stdout.splitlines()]
+    assert names == ["food", "target", "legacy-food", "legacy-target", "arm-N"]
