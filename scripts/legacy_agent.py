@@ -9,9 +9,9 @@ the first waits for the server's ACK of the previous one, so a server that delay
 stalls such an agent for ~40 ms per step; the server must not depend on the client's socket
 options.
 
-    python3 scripts/legacy_agent.py --bin target/release/octopus [--rounds 5 --steps 200] [--point]
+    PYTHONPATH=clients/python python3 scripts/legacy_agent.py --bin target/release/octopus [--rounds 5 --steps 200] [--point]
 
-starts ``BIN serve --legacy-port 0`` and times this agent with Nagle on and, interleaved, the
+(with ``PYTHONPATH=clients/python``) starts ``BIN serve`` with a legacy port and times this agent with Nagle on and, interleaved, the
 same agent with ``TCP_NODELAY``, printing steps/s per round and the best of each.
 """
 
@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import re
 import socket
-import subprocess
 import sys
 import time
 from typing import Callable, List, Optional, Tuple
@@ -113,13 +112,16 @@ def run_steps(
     return time.perf_counter() - began
 
 
-def legacy_address(proc: subprocess.Popen) -> Tuple[str, int]:
-    assert proc.stdout is not None
-    for _ in range(2):
-        m = LEGACY_RE.search(proc.stdout.readline().decode())
-        if m:
-            return m.group(1).strip("[]"), int(m.group(2))
-    raise SystemExit("the server printed no 'legacy listening on' line")
+def legacy_address(server) -> Tuple[str, int]:
+    """The legacy port's address from a started server's stdout (its second line)."""
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        for line in server.stdout_lines[1:]:
+            m = LEGACY_RE.search(line)
+            if m:
+                return m.group(1).strip("[]"), int(m.group(2))
+        time.sleep(0.01)
+    raise SystemExit(f"the server printed no 'legacy listening on' line: {server.stdout_lines}")
 
 
 def main() -> int:
@@ -131,14 +133,13 @@ def main() -> int:
     ap.add_argument("--point", action="store_true",
                     help="write values with a point (for servers without decimal commas)")
     args = ap.parse_args()
-    proc = subprocess.Popen(
-        [args.bin, "serve", "--port", "0", "--legacy-port", "0", "--legacy-scene", args.scene,
-         "--log-level", "warn"],
-        stdout=subprocess.PIPE,
-        stdin=subprocess.DEVNULL,
+    from octopus_arm import LocalServer  # with PYTHONPATH=clients/python, or installed
+
+    server = LocalServer(
+        "--legacy-port", "0", "--legacy-scene", args.scene, "--log-level", "warn", binary=args.bin
     )
     try:
-        host, port = legacy_address(proc)
+        host, port = legacy_address(server)
         best = {False: 0.0, True: 0.0}
         for r in range(args.rounds):
             for nodelay in (False, True):
@@ -154,8 +155,7 @@ def main() -> int:
         print(f"best of {args.rounds}: Nagle on {best[False]:.1f} steps/s, "
               f"TCP_NODELAY {best[True]:.1f} steps/s, ratio {best[True] / best[False]:.2f}")
     finally:
-        proc.terminate()
-        proc.wait(10)
+        server.close()
     return 0
 
 

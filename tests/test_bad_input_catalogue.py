@@ -189,7 +189,8 @@ CASES: List[Case] = [
     # ----------------------------------------------------------------- seeds
     Case("seed-negative", b'{"id":"c","type":"reset","data":{"seed":-1}}', "bad_request"),
     Case("seed-fractional", b'{"id":"c","type":"reset","data":{"seed":1.5}}', "bad_request"),
-    Case("seed-exponent", b'{"id":"c","type":"reset","data":{"seed":1e3}}', "bad_request"),
+    # 1e3 and 1.0 are integral values, accepted as 1000 and 1 (PROTOCOL.md 3.4); 1e-3 is not.
+    Case("seed-exponent", b'{"id":"c","type":"reset","data":{"seed":1e-3}}', "bad_request"),
     Case("seed-2-pow-64", b'{"id":"c","type":"reset","data":{"seed":18446744073709551616}}', "bad_request"),
     Case("seed-enormous", b'{"id":"c","type":"reset","data":{"seed":' + b"9" * 30 + b"}}", "bad_request"),
     Case("seed-400-digits", b'{"id":"c","type":"reset","data":{"seed":' + b"9" * 400 + b"}}", "bad_json"),

@@ -11,14 +11,18 @@ against the same agent with ``TCP_NODELAY``, timed in interleaved rounds on the 
 
 from __future__ import annotations
 
-import sys
+import importlib.util
 from typing import List, Tuple
 
 from octopus_harness import REPO
 from test_legacy_protocol import JsonSession, legacy_address
 
-sys.path.insert(0, str(REPO / "scripts"))
-from legacy_agent import CommaAgent, comma, run_steps, wave  # noqa: E402
+# The agent is a script of its own (BENCHMARKS.md runs it); loaded from its file.
+_spec = importlib.util.spec_from_file_location("legacy_agent", REPO / "scripts" / "legacy_agent.py")
+assert _spec is not None and _spec.loader is not None
+legacy_agent = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(legacy_agent)
+CommaAgent, comma, run_steps = legacy_agent.CommaAgent, legacy_agent.comma, legacy_agent.run_steps
 
 STEPS = 1000
 
