@@ -40,6 +40,20 @@ pub fn from_value<T: DeserializeOwned + Serialize>(value: &Value) -> Result<T, E
     Ok(parsed)
 }
 
+/// [`from_value`] for the value of `data`'s member `field`, read on its own
+/// (by a `deserialize_with` that rewrites it first), with messages that name
+/// paths from `data` as [`from_value`]'s do (`` `state.task` ``).
+pub fn from_member<T: DeserializeOwned + Serialize>(
+    value: &Value,
+    field: &str,
+) -> Result<T, Error> {
+    let path = Path::Key(&Path::Root, field);
+    let parsed = T::deserialize(Strict { value, path: &path })?;
+    let written = serde_json::to_value(&parsed)?;
+    same_shape(&written, value, &path)?;
+    Ok(parsed)
+}
+
 /// Where a value sits in the request's `data`, for messages.
 #[derive(Debug, Clone, Copy)]
 enum Path<'a> {
