@@ -221,7 +221,11 @@ def test_the_accept_loop_survives_running_out_of_file_descriptors(start_server, 
             flood.append(socket.create_connection(srv.address, timeout=10))
         except OSError:
             break
-    time.sleep(1.0)  # let the accept loop meet EMFILE
+    # Wait for the event itself (the accept loop logged running out), not for a time.
+    eventually(
+        "the server logs that accept ran out of descriptors",
+        lambda: not srv.running() or "Too many open files" in srv.log() or "file descriptors" in srv.log(),
+    )
     assert srv.running(), f"the server exited with {srv.proc.returncode}\n{srv.log()}"
     for s in flood:
         s.close()
