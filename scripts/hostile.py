@@ -244,6 +244,11 @@ async def one(kind: str, host: str, port: int, stop: float, tally: Tally) -> Non
 
 def run(host: str, port: int, clients: int, seconds: float, ready: Any, out: Any) -> None:
     """Entry point of the hostile process: ``clients`` hostile clients for ``seconds``."""
+    # The hostile clients share the machine with the server and the honest clients, which a
+    # real attacker, on its own machines, would not: at the same priority this process would
+    # take CPU from the honest clients' own process, and the benchmark would measure that
+    # rather than the server. HOSTILE_NICE=0 runs it at the same priority.
+    os.nice(int(os.environ.get("HOSTILE_NICE", "10")))
 
     async def go() -> Dict[str, int]:
         stop = time.monotonic() + seconds

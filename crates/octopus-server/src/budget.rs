@@ -14,7 +14,6 @@
 //! serve rather than letting one session's environment crowd out another's buffers.
 
 use crate::error::{ErrorCode, ProtoError};
-use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 /// Fraction of the machine's memory the server budgets by default (see
@@ -75,20 +74,38 @@ pub fn human_bytes(bytes: u64) -> String {
 }
 
 /// The server-wide memory budget.
+///
+/// Besides the limit, the pool keeps room for the connections that are not open yet: every
+/// one of the server's `slots` (`--max-connections`) must be able to open an account of
+/// `slot_bytes` (its buffers and small-environment allowance) however much the open ones
+/// hold, so clients that reserve all they may cannot turn a newcomer away with `busy` (up to
+/// half the budget is kept so).
 #[derive(Debug)]
 pub struct MemoryBudget {
     limit: u64,
     session_limit: u64,
-    used: AtomicU64,
+    slots: u64,
+    slot_bytes: u64,
+    pool: Mutex<Pool>,
+}
+
+/// What is reserved now: bytes, and accounts open.
+#[derive(Debug, Default)]
+struct Pool {
+    used: u64,
+    open: u64,
 }
 
 impl MemoryBudget {
-    /// A budget of `limit` bytes in all, at most `session_limit` per session.
-    pub fn new(limit: u64, session_limit: u64) -> Arc<MemoryBudget> {
+    /// A budget of `limit` bytes in all, at most `session_limit` per session, that keeps
+    /// `slot_bytes` for each of `slots` connections until they open.
+    pub fn new(limit: u64, session_limit: u64, slots: usize, slot_bytes: u64) -> Arc<MemoryBudget> {
         Arc::new(MemoryBudget {
             limit,
             session_limit,
-            used: AtomicU64::new(0),
+            slots: slots as u64,
+            slot_bytes,
+            pool: Mutex::new(Pool::default()),
         })
     }
 
@@ -104,28 +121,82 @@ impl MemoryBudget {
 
     /// Bytes reserved now, over all sessions.
     pub fn used(&self) -> u64 {
-        self.used.load(Ordering::Relaxed)
+        self.lock().used
     }
 
-    /// Takes `bytes` from the server's budget if they fit.
+    fn lock(&self) -> std::sync::MutexGuard<'_, Pool> {
+        // Every update is a pair of additions done under the lock: a panic elsewhere
+        // cannot leave it half-made.
+        self.pool.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    /// Bytes kept for connections that are not open yet.
+    fn kept(&self, pool: &Pool) -> u64 {
+        self.kept_for(self.slots.saturating_sub(pool.open))
+    }
+
+    /// Bytes kept for `slots` connections to come: at most half the budget, so that a server
+    /// given less memory than all its connections would take still lets sessions use the
+    /// other half.
+    fn kept_for(&self, slots: u64) -> u64 {
+        slots.saturating_mul(self.slot_bytes).min(self.limit / 2)
+    }
+
+    /// Takes `bytes` from the shared pool (beyond an account's allowance) if they fit
+    /// beside what is kept for connections not open yet.
     fn take(&self, bytes: u64) -> bool {
-        self.used
-            .fetch_update(Ordering::AcqRel, Ordering::Acquire, |used| {
-                used.checked_add(bytes).filter(|&total| total <= self.limit)
-            })
-            .is_ok()
+        let mut pool = self.lock();
+        let kept = self.kept(&pool);
+        match pool
+            .used
+            .checked_add(bytes)
+            .and_then(|u| u.checked_add(kept))
+        {
+            Some(total) if total <= self.limit => {
+                pool.used += bytes;
+                true
+            }
+            _ => false,
+        }
     }
 
-    fn give_back(&self, bytes: u64) {
-        self.used.fetch_sub(bytes, Ordering::AcqRel);
+    /// What the shared pool could still give, beside what is kept for newcomers.
+    fn available(&self) -> u64 {
+        let pool = self.lock();
+        self.limit
+            .saturating_sub(pool.used)
+            .saturating_sub(self.kept(&pool))
+    }
+
+    fn give_back(&self, bytes: u64, closing: bool) {
+        let mut pool = self.lock();
+        pool.used = pool.used.saturating_sub(bytes);
+        if closing {
+            pool.open = pool.open.saturating_sub(1);
+        }
     }
 
     /// A connection's account: `buffers` bytes taken from the server's budget for its
     /// buffers, and an `allowance` it may reserve from without drawing on the shared pool;
     /// `None` when the server cannot afford another connection.
     pub fn open_account(self: &Arc<Self>, buffers: u64, allowance: u64) -> Option<Arc<Account>> {
-        if !self.take(buffers + allowance) {
-            return None;
+        {
+            let mut pool = self.lock();
+            let bytes = buffers.saturating_add(allowance);
+            // A connection takes its own slot's share of what was kept; beyond the slots
+            // (or with a bigger account) it needs room like any other reservation.
+            let kept_after = self.kept_for(self.slots.saturating_sub(pool.open + 1));
+            match pool
+                .used
+                .checked_add(bytes)
+                .and_then(|u| u.checked_add(kept_after))
+            {
+                Some(total) if total <= self.limit => {
+                    pool.used += bytes;
+                    pool.open += 1;
+                }
+                _ => return None,
+            }
         }
         Some(Arc::new(Account {
             budget: self.clone(),
@@ -182,10 +253,11 @@ impl Account {
                 ErrorCode::OverBudget,
                 format!(
                     "{what} needs an estimated {} and the server's memory budget of {} has \
-                     only {} left: try again later or ask for less",
+                     only {} left for it (the rest is held by sessions or kept for \
+                     connections to come): try again later or ask for less",
                     human_bytes(bytes),
                     human_bytes(self.budget.limit),
-                    human_bytes(self.budget.limit.saturating_sub(self.budget.used())),
+                    human_bytes(self.budget.available()),
                 ),
             ));
         }
@@ -201,14 +273,15 @@ impl Account {
         let after = used.saturating_sub(bytes);
         let delta = (*used).max(self.allowance) - after.max(self.allowance);
         *used = after;
-        self.budget.give_back(delta);
+        self.budget.give_back(delta, false);
     }
 }
 
 impl Drop for Account {
     fn drop(&mut self) {
         let used = *self.lock();
-        self.budget.give_back(self.base + used.max(self.allowance));
+        self.budget
+            .give_back(self.base + used.max(self.allowance), true);
     }
 }
 
@@ -238,7 +311,7 @@ mod tests {
 
     #[test]
     fn reservations_are_bounded_and_given_back() {
-        let budget = MemoryBudget::new(1000, 600);
+        let budget = MemoryBudget::new(1000, 600, 0, 0);
         let a = budget.open_account(100, 0).unwrap();
         let b = budget.open_account(100, 0).unwrap();
         assert_eq!(budget.used(), 200);
@@ -273,7 +346,7 @@ mod tests {
 
     #[test]
     fn the_allowance_is_held_and_used_first() {
-        let budget = MemoryBudget::new(1000, 500);
+        let budget = MemoryBudget::new(1000, 500, 0, 0);
         let a = budget.open_account(10, 100).unwrap();
         assert_eq!(budget.used(), 110);
         let small = a.reserve(80, "small").unwrap();
@@ -296,10 +369,35 @@ mod tests {
 
     #[test]
     fn a_full_server_refuses_connections() {
-        let budget = MemoryBudget::new(250, 100);
+        let budget = MemoryBudget::new(250, 100, 0, 0);
         let _a = budget.open_account(100, 0).unwrap();
         let _b = budget.open_account(100, 0).unwrap();
         assert!(budget.open_account(100, 0).is_none());
+    }
+
+    #[test]
+    fn room_is_kept_for_connections_not_open_yet() {
+        // Three connection slots of 110 bytes each (10 buffers, 100 allowance).
+        let budget = MemoryBudget::new(1000, 1000, 3, 110);
+        let hog = budget.open_account(10, 100).unwrap();
+        // 1000 - 110 (the hog's own) - 2 × 110 (kept for the two slots to come) = 670 more.
+        let e = hog.reserve(100 + 671, "a hog's batch").unwrap_err();
+        assert_eq!(e.code, ErrorCode::OverBudget);
+        assert!(e.message.contains("only 670 B left"), "{}", e.message);
+        let _held = hog.reserve(100 + 670, "a hog's batch").unwrap();
+        assert_eq!(budget.available(), 0);
+        // However much the hog holds, the other slots still open and get their allowance.
+        let b = budget.open_account(10, 100).unwrap();
+        let c = budget.open_account(10, 100).unwrap();
+        assert!(b.reserve(100, "food").is_ok());
+        assert!(c.reserve(100, "food").is_ok());
+        // Beyond the slots, connections need room like anything else.
+        assert!(budget.open_account(10, 100).is_none());
+        drop(b);
+        assert!(
+            budget.open_account(10, 100).is_some(),
+            "a closed connection's slot is kept again"
+        );
     }
 
     #[test]

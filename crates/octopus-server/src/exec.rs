@@ -40,6 +40,13 @@ pub const SLICE: Duration = Duration::from_micros(500);
 /// goes before them, but cannot bank idle time to monopolise the workers later.
 pub const SLEEPER_CREDIT: Duration = Duration::from_millis(2);
 
+/// How much lower than the rest of the server the workers run, as a `nice` increment of
+/// their threads (Linux). The reactor threads read requests, write replies and run the
+/// inline slices of light requests; simulation slices are what keeps a CPU busy. When
+/// both compete for a core, the scheduler should give it to the reactor, so that a light
+/// step is not queued behind the OS's time slice of someone's heavy one.
+pub const WORKER_NICE: i32 = 10;
+
 /// A unit of simulation work that runs in slices.
 pub trait Work: Send + 'static {
     /// What the work produces.
@@ -103,6 +110,38 @@ impl SessionClock {
 /// Work whose units are estimated to take at most this long may run its first slice on the
 /// connection's task (see [`Executor::run_with`]).
 pub const INLINE_UNIT: Duration = Duration::from_micros(250);
+
+/// Work whose units may take longer than this is *long* (see [`Units::Long`]).
+pub const LONG_UNIT: Duration = Duration::from_millis(2);
+
+/// How long one unit of a piece of work (the part it cannot be interrupted in) may take,
+/// which decides where it may run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Units {
+    /// At most [`INLINE_UNIT`]: the first slice may run on the caller's task.
+    Inline,
+    /// At most [`LONG_UNIT`]: on the workers.
+    Worker,
+    /// Longer (a big scene's `make`, parsing a big request line, a big arm's implicit
+    /// step): on the workers, but never on all of them at once. With at least two CPU
+    /// slots one is always free of long units, so work whose units are short waits at
+    /// most about a slice whatever others ask for: an indivisible unit cannot be
+    /// interrupted, so it must not be able to hold every slot.
+    Long,
+}
+
+impl Units {
+    /// The class of work whose units are estimated at `unit_ns`.
+    pub fn of_unit_ns(unit_ns: f64) -> Units {
+        if unit_ns <= INLINE_UNIT.as_nanos() as f64 {
+            Units::Inline
+        } else if unit_ns <= LONG_UNIT.as_nanos() as f64 {
+            Units::Worker
+        } else {
+            Units::Long
+        }
+    }
+}
 
 /// The CPU time one request has used, over all the slices and threads that worked on it,
 /// against the limit it may use (`Config::max_step_time`).
@@ -183,6 +222,7 @@ impl<W: Work> Task for Job<W> {
 struct Queued {
     key: u64,
     seq: u64,
+    long: bool,
     clock: Arc<SessionClock>,
     cancelled: Arc<AtomicBool>,
     task: Box<dyn Task>,
@@ -212,10 +252,94 @@ struct State {
     /// (see [`Executor::try_inline`]).
     free_behind: usize,
     ready: BinaryHeap<Reverse<Queued>>,
-    /// The largest key dispatched so far: the queue's "now" in CPU time.
+    /// Work with [`Units::Long`], waiting for a slot it may take.
+    ready_long: BinaryHeap<Reverse<Queued>>,
+    /// Slots running long units now, and how many may ([`Units::Long`]).
+    long_running: usize,
+    long_cap: usize,
+    /// What each worker runs: the key its slice was dispatched at, and since when.
+    running: Vec<Option<(u64, Instant)>>,
+    /// The queue's "now" in CPU time: never less than a key dispatched or the least key
+    /// waiting (see [`State::advance`]).
     virtual_now: u64,
     seq: u64,
     stopping: bool,
+}
+
+impl State {
+    /// Whether a session at `key` has used less than every slice running on the workers,
+    /// counting what each has used since it was dispatched: a session least attained
+    /// service would let preempt them all, had slices been preemptible.
+    ///
+    /// Now alone is too coarse for this when the running units are long: it moves when a
+    /// slice ends, and a light session that steps often can use up its credit while a
+    /// 30 ms unit runs and then wait for that unit to end.
+    fn behind_the_running(&self, key: u64) -> bool {
+        let now = Instant::now();
+        let least = self
+            .running
+            .iter()
+            .flatten()
+            .map(|(k, since)| {
+                let ran = now.saturating_duration_since(*since).as_nanos() as u64;
+                k.saturating_add(ran)
+            })
+            .min()
+            .unwrap_or(self.virtual_now);
+        key < least.max(self.virtual_now)
+    }
+
+    /// Moves the queue's now up to the least key waiting.
+    ///
+    /// New sessions enter at now. If now only followed the keys dispatched, a stream of new
+    /// sessions with short requests (clients that connect, `make` and leave) would all enter
+    /// at the same now, run, leave without moving it, and keep a waiting session that had
+    /// used a little more CPU behind them for as long as the stream lasted (measured: one
+    /// light step waited 6 s behind 8 such clients). A newcomer must never go ahead of work
+    /// already waiting, so now is also at least the head of the queue.
+    fn advance(&mut self) {
+        if let Some(head) = self.least_waiting() {
+            self.virtual_now = self.virtual_now.max(head);
+        }
+    }
+
+    /// The least key waiting, in either queue.
+    fn least_waiting(&self) -> Option<u64> {
+        let short = self.ready.peek().map(|Reverse(q)| q.key);
+        let long = self.ready_long.peek().map(|Reverse(q)| q.key);
+        short.into_iter().chain(long).min()
+    }
+
+    /// Whether any work waits.
+    fn has_waiting(&self) -> bool {
+        !self.ready.is_empty() || !self.ready_long.is_empty()
+    }
+
+    /// Takes the waiting work with the least key that a slot may run now: long units only
+    /// while fewer than `long_cap` slots run them.
+    fn pop_runnable(&mut self) -> Option<Queued> {
+        let long_ok = self.long_running < self.long_cap;
+        let short = self.ready.peek().map(|Reverse(q)| (q.key, q.seq));
+        let long = self
+            .ready_long
+            .peek()
+            .filter(|_| long_ok)
+            .map(|Reverse(q)| (q.key, q.seq));
+        let take_long = match (short, long) {
+            (_, None) => false,
+            (None, Some(_)) => true,
+            (Some(s), Some(l)) => l < s,
+        };
+        let Reverse(q) = if take_long {
+            self.ready_long.pop()?
+        } else {
+            self.ready.pop()?
+        };
+        if q.long {
+            self.long_running += 1;
+        }
+        Some(q)
+    }
 }
 
 struct Shared {
@@ -264,7 +388,7 @@ impl Drop for SlotGuard<'_> {
             state.free_behind += 1;
         } else {
             state.free_slots += 1;
-            if !state.ready.is_empty() {
+            if state.has_waiting() {
                 self.shared.wake.notify_one();
             }
         }
@@ -288,6 +412,8 @@ impl Executor {
             state: Mutex::new(State {
                 free_slots: threads,
                 free_behind: threads,
+                running: vec![None; threads],
+                long_cap: threads.saturating_sub(1).max(1),
                 ..State::default()
             }),
             wake: Condvar::new(),
@@ -299,7 +425,10 @@ impl Executor {
             let shared = shared.clone();
             std::thread::Builder::new()
                 .name(format!("octopus-sim-{i}"))
-                .spawn(move || worker(&shared))?;
+                .spawn(move || {
+                    lower_priority(WORKER_NICE);
+                    worker(&shared, i)
+                })?;
         }
         Ok(Executor { shared })
     }
@@ -322,6 +451,7 @@ impl Executor {
         let mut state = self.shared.lock();
         state.stopping = true;
         state.ready.clear();
+        state.ready_long.clear();
         self.shared.wake.notify_all();
     }
 
@@ -335,19 +465,24 @@ impl Executor {
         clock: &Arc<SessionClock>,
         work: W,
     ) -> Result<W::Output, ExecError> {
-        self.run_with(clock, work, true).await
+        self.run_with(clock, work, Units::Inline).await
     }
 
-    /// [`Executor::run`], with the first slice on the calling thread only if `inline` (give
-    /// false for work whose first unit may take long, so it never stalls the reactor).
+    /// [`Executor::run`] for work whose units are `units` long: the first slice on the
+    /// calling thread only for [`Units::Inline`] (so a long unit never stalls the reactor),
+    /// long units on at most all workers but one.
     pub async fn run_with<W: Work>(
         &self,
         clock: &Arc<SessionClock>,
         mut work: W,
-        inline: bool,
+        units: Units,
     ) -> Result<W::Output, ExecError> {
         let key = self.place(clock);
-        let slot = if inline { self.try_inline(key) } else { None };
+        let slot = if units == Units::Inline {
+            self.try_inline(key)
+        } else {
+            None
+        };
         if let Some(slot) = slot {
             let out = self.run_slice(clock, || work.slice(Instant::now() + SLICE));
             drop(slot);
@@ -368,6 +503,7 @@ impl Executor {
                 work,
                 reply: Some(tx),
             }),
+            units == Units::Long,
         );
         rx.await.map_err(|_| ExecError::Stopped)
     }
@@ -376,12 +512,14 @@ impl Executor {
     /// queue, and returns its key.
     fn place(&self, clock: &SessionClock) -> u64 {
         let now = self.shared.lock().virtual_now;
-        // NOTE: a session's first work enters at the queue's now, without the credit. The
-        // credit is for sessions that were served and went idle; a client that reconnects
-        // for every request (to leave mid-step, say) would otherwise get it each time and
-        // keep its heavy first units ahead of the clients that stay.
+        // NOTE: a session's first work enters a slice after the queue's now, without the
+        // credit. The credit is for sessions that were served and went idle; a client that
+        // reconnects for every request (to leave mid-step, say) would otherwise get it each
+        // time and keep its heavy first units ahead of the clients that stay. The slice puts
+        // it behind whoever waits at now, and makes a stream of newcomers move now on, so a
+        // session that waits is reached (see `State::advance`).
         let floor = if clock.used_ns() == 0 {
-            now
+            now.saturating_add(SLICE.as_nanos() as u64)
         } else {
             now.saturating_sub(SLEEPER_CREDIT.as_nanos() as u64)
         };
@@ -392,21 +530,25 @@ impl Executor {
     ///
     /// With every CPU slot busy, a session that is *behind* (it has used less than the work
     /// now running, which is what a client that steps now and then is) may still run its
-    /// first slice here, up to one such slice per CPU slot at a time. Least attained service
-    /// would pick it next anyway; running it at once saves the wait for a running slice to
-    /// end and two thread hand-offs, which under load were most of a light step's latency.
-    /// The cost is bounded: the machine briefly runs up to twice `--sim-threads` slices,
-    /// each at most about [`SLICE`] of work whose units are at most [`INLINE_UNIT`].
+    /// first slice here, up to one such slice per CPU slot at a time, whoever waits in the
+    /// queue: least attained service would serve it before the running work anyway, and it
+    /// runs beside the queue rather than taking a slot from it. Running it at once saves
+    /// the wait for a running slice to end and two thread hand-offs, which under load were
+    /// most of a light step's latency; and it must not wait behind another session that is
+    /// as far behind but whose next unit is long (a big scene's `make` is one unit of tens
+    /// of milliseconds: an honest step that queued behind it waited that long). The cost
+    /// is bounded: the machine briefly runs up to twice `--sim-threads` slices, each at
+    /// most about [`SLICE`] of work whose units are at most [`INLINE_UNIT`].
     fn try_inline(&self, key: u64) -> Option<SlotGuard<'_>> {
         let mut state = self.shared.lock();
-        let first_in_line = state.ready.peek().is_none_or(|Reverse(q)| q.key >= key);
-        if !first_in_line || state.stopping {
+        if state.stopping {
             return None;
         }
-        let behind = if state.free_slots > 0 {
+        let first_in_line = state.least_waiting().is_none_or(|least| least >= key);
+        let behind = if state.free_slots > 0 && first_in_line {
             state.free_slots -= 1;
             false
-        } else if key < state.virtual_now && state.free_behind > 0 {
+        } else if state.free_slots == 0 && state.free_behind > 0 && state.behind_the_running(key) {
             state.free_behind -= 1;
             true
         } else {
@@ -419,9 +561,15 @@ impl Executor {
         })
     }
 
-    fn enqueue(&self, clock: Arc<SessionClock>, cancelled: Arc<AtomicBool>, task: Box<dyn Task>) {
+    fn enqueue(
+        &self,
+        clock: Arc<SessionClock>,
+        cancelled: Arc<AtomicBool>,
+        task: Box<dyn Task>,
+        long: bool,
+    ) {
         let mut state = self.shared.lock();
-        push(&mut state, clock, cancelled, task);
+        push(&mut state, clock, cancelled, task, long);
         self.shared.wake.notify_one();
     }
 
@@ -442,19 +590,26 @@ fn push(
     clock: Arc<SessionClock>,
     cancelled: Arc<AtomicBool>,
     task: Box<dyn Task>,
+    long: bool,
 ) {
     state.seq += 1;
     let queued = Queued {
         key: clock.used_ns(),
         seq: state.seq,
+        long,
         clock,
         cancelled,
         task,
     };
-    state.ready.push(Reverse(queued));
+    if long {
+        state.ready_long.push(Reverse(queued));
+    } else {
+        state.ready.push(Reverse(queued));
+    }
+    state.advance();
 }
 
-fn worker(shared: &Shared) {
+fn worker(shared: &Shared, me: usize) {
     loop {
         let mut queued = {
             let mut state = shared.lock();
@@ -463,9 +618,11 @@ fn worker(shared: &Shared) {
                     return;
                 }
                 if state.free_slots > 0 {
-                    if let Some(Reverse(q)) = state.ready.pop() {
+                    if let Some(q) = state.pop_runnable() {
                         state.free_slots -= 1;
                         state.virtual_now = state.virtual_now.max(q.key);
+                        state.advance();
+                        state.running[me] = Some((q.key, Instant::now()));
                         break q;
                     }
                 }
@@ -490,14 +647,19 @@ fn worker(shared: &Shared) {
         };
         let mut state = shared.lock();
         state.free_slots += 1;
+        state.running[me] = None;
+        if queued.long {
+            state.long_running -= 1;
+        }
         if !finished && !state.stopping {
             let Queued {
                 clock,
                 cancelled,
                 task,
+                long,
                 ..
             } = queued;
-            push(&mut state, clock, cancelled, task);
+            push(&mut state, clock, cancelled, task, long);
         } else {
             // Dropped outside the lock would be nicer for big environments, but the drop of
             // a finished job is cheap (its output has moved out); a cancelled one is freed
@@ -506,10 +668,31 @@ fn worker(shared: &Shared) {
             drop(queued);
             state = shared.lock();
         }
-        if !state.ready.is_empty() {
-            shared.wake.notify_one();
+        if state.has_waiting() {
+            // NOTE: all, not one: a worker woken for long work it may not take would go
+            // back to sleep and leave the short work that another could run waiting.
+            shared.wake.notify_all();
         }
     }
+}
+
+/// Lowers the calling thread's scheduling priority by `nice` (best effort: a thread may
+/// always lower its own priority, and where it cannot nothing else depends on it).
+#[allow(unsafe_code)] // getpriority/setpriority have no safe wrapper in nix
+fn lower_priority(nice: i32) {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: plain syscalls on the calling thread's own id; no memory is shared.
+        unsafe {
+            let tid = libc::gettid() as libc::id_t;
+            let now = libc::getpriority(libc::PRIO_PROCESS, tid);
+            if libc::setpriority(libc::PRIO_PROCESS, tid, now.saturating_add(nice)) != 0 {
+                tracing::debug!("could not lower the simulation workers' priority");
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
 }
 
 /// CPU time of the calling thread, in nanoseconds (0 if the clock cannot be read).
@@ -658,12 +841,66 @@ mod tests {
         };
         exec.run(&hog, hog_spin).await.unwrap();
         // After the hog, the queue's now is far ahead: a session that was served before
-        // re-enters SLEEPER_CREDIT behind it, a new one at it.
+        // re-enters SLEEPER_CREDIT behind it, a new one a slice after it.
         let credit = SLEEPER_CREDIT.as_nanos() as u64;
         let now = exec.shared.lock().virtual_now;
         assert!(now > 2 * credit, "the hog moved the queue's now ({now} ns)");
         assert_eq!(exec.place(&old), now - credit);
-        assert_eq!(exec.place(&SessionClock::new()), now);
+        assert_eq!(
+            exec.place(&SessionClock::new()),
+            now + SLICE.as_nanos() as u64
+        );
+        exec.stop();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_stream_of_new_sessions_does_not_starve_one_that_waits() {
+        let exec = Executor::start(1).unwrap();
+        let spin = |units, tag| Spin {
+            units,
+            done: 0,
+            tag,
+            log: Arc::default(),
+        };
+        // A session that has used more CPU than anyone else so far...
+        let old = SessionClock::new();
+        exec.run(&old, spin(40, 1)).await.unwrap();
+        // ...waits with a request while new sessions keep arriving, each with a short one:
+        // four clients that connect, ask, leave and come back, so some always wait.
+        let stop = Arc::new(AtomicBool::new(false));
+        let streams: Vec<_> = (0..4)
+            .map(|_| {
+                let (exec, stop) = (exec.clone(), stop.clone());
+                tokio::spawn(async move {
+                    while !stop.load(Ordering::Relaxed) {
+                        let clock = SessionClock::new();
+                        exec.run_with(&clock, spin(2, 3), Units::Worker)
+                            .await
+                            .unwrap();
+                    }
+                })
+            })
+            .collect();
+        // Let the stream fill the queue, then ask (on the workers, as a heavy request would).
+        while exec.stats().0 < 50 {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        let (slices_before, _) = exec.stats();
+        let out = exec.run_with(&old, spin(4, 2), Units::Worker).await;
+        let (slices_after, _) = exec.stats();
+        stop.store(true, Ordering::Relaxed);
+        for s in streams {
+            s.await.unwrap();
+        }
+        assert_eq!(out, Ok(2));
+        // Each newcomer enters a slice later than the one before, so the waiting session is
+        // served after a few dozen of their slices, not after the stream ends (before the
+        // fix: every slice of the test's run, thousands).
+        let ran = slices_after - slices_before;
+        assert!(
+            ran < 200,
+            "{ran} slices ran before the waiting session was served"
+        );
         exec.stop();
     }
 

@@ -91,8 +91,9 @@ pub const DEFAULT_PORT: u16 = 7350;
 /// address requires an [`AccessToken`].
 pub const DEFAULT_BIND: &str = "127.0.0.1";
 
-/// Default maximum number of concurrent sessions. Each session owns a thread,
-/// so this also bounds the number of simulation threads.
+/// Default maximum number of concurrent sessions. Each holds a memory account (its buffers
+/// and a small-environment allowance, kept for it in the budget even before it connects:
+/// see [`crate::budget::MemoryBudget`]).
 pub const DEFAULT_MAX_CONNECTIONS: usize = 64;
 
 /// Default idle timeout in seconds: a session without a complete request for

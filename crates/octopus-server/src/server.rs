@@ -11,6 +11,7 @@ use crate::connection::{Closed, Connection, FrameError};
 use crate::error::{Error, ErrorCode, ProtoError};
 use crate::escape::Escaped;
 use crate::evaluate::AgentRun;
+use crate::exec::Units;
 use crate::limits::{
     Config, HALF_CLOSE_GRACE, MAX_LINE_BYTES, PARSE_INLINE_MAX_BYTES, PREAUTH_MAX_LINE_BYTES,
     UNSOLICITED_WRITE_TIMEOUT,
@@ -458,8 +459,13 @@ impl Handler {
 
             let parsed = match (&self.sim, line.len() > PARSE_INLINE_MAX_BYTES) {
                 // A big line (a batch's actions) is parsed on the executor, charged to its
-                // session, so it neither stalls the reactor nor escapes fair scheduling.
-                (Some(sim), true) => match sim.compute(move || Request::parse(&line)).await {
+                // session, so it neither stalls the reactor nor escapes fair scheduling; as
+                // a long unit (a scene of 1,000 compartments, 110 KB, is milliseconds of
+                // objects to read and check), so it cannot hold every worker.
+                (Some(sim), true) => match sim
+                    .compute(Units::Long, move || Request::parse(&line))
+                    .await
+                {
                     Ok(parsed) => parsed,
                     Err(e) => Err(crate::protocol::RequestError { id: None, error: e }),
                 },
@@ -635,7 +641,9 @@ impl Handler {
     async fn write_reply(&mut self, reply: Reply) -> Result<(), Error> {
         let line = match (&self.sim, reply.is_large()) {
             (Some(sim), true) => sim
-                .compute(move || reply.to_line())
+                // The observations in a big reply were written as JSON by the steps: what
+                // is left is copying them, short work.
+                .compute(Units::Worker, move || reply.to_line())
                 .await
                 .unwrap_or_else(|e| Reply::error(None, e).to_line()),
             _ => reply.to_line(),

@@ -11,7 +11,7 @@
 use crate::batch::Batch;
 use crate::budget::{Account, MemoryBudget, Reservation};
 use crate::error::ProtoError;
-use crate::exec::{ExecError, Executor, Once, SessionClock, Work};
+use crate::exec::{ExecError, Executor, Once, SessionClock, Units, Work};
 use crate::limits::Config;
 use octopus_sim::Env;
 use std::collections::HashMap;
@@ -100,19 +100,25 @@ impl Services {
     pub fn start(config: &Config) -> std::io::Result<Services> {
         Ok(Services {
             exec: Executor::start(config.sim_threads)?,
-            memory: MemoryBudget::new(config.max_memory, config.max_session_memory),
+            memory: MemoryBudget::new(
+                config.max_memory,
+                config.max_session_memory,
+                config.max_connections,
+                BUFFER_RESERVATION + SMALL_ENV_ALLOWANCE,
+            ),
         })
     }
 
     /// Process-wide services for a configuration's thread count and budgets, started on
     /// first use: for embedders and tests that open sessions without a server.
     pub fn shared(config: &Config) -> std::io::Result<Services> {
-        type Key = (usize, u64, u64);
+        type Key = (usize, u64, u64, usize);
         static ALL: OnceLock<Mutex<HashMap<Key, Services>>> = OnceLock::new();
         let key = (
             config.sim_threads,
             config.max_memory,
             config.max_session_memory,
+            config.max_connections,
         );
         let mut all = ALL
             .get_or_init(Default::default)
@@ -235,7 +241,7 @@ impl SimHandle {
     /// [`SimHandle::has_failed`] turns true.
     pub async fn run<W: SessionWork>(&self, work: W) -> Result<W::Output, ProtoError> {
         let session = self.take()?;
-        let inline = work.may_run_inline(&session);
+        let units = work.units(&session);
         let outcome = self
             .exec
             .run_with(
@@ -244,7 +250,7 @@ impl SimHandle {
                     session: Some(session),
                     work,
                 },
-                inline,
+                units,
             )
             .await;
         match outcome {
@@ -269,17 +275,24 @@ impl SimHandle {
     /// to this session, and returns their outputs in order. Dropping the future cancels
     /// them all.
     ///
-    /// The first part's first slice may run on the calling task if `inline`. A part that
-    /// is lost (it panicked, or the workers stopped) fails the request and the session.
+    /// The parts' units are `units` long; only the first part's first slice may run on the
+    /// calling task. A part that is lost (it panicked, or the workers stopped) fails the
+    /// request and the session.
     pub async fn run_parts<W: Work>(
         &self,
         parts: Vec<W>,
-        inline: bool,
+        units: Units,
     ) -> Result<Vec<W::Output>, ProtoError> {
         let runs = parts
             .into_iter()
             .enumerate()
-            .map(|(i, w)| self.exec.run_with(&self.clock, w, inline && i == 0))
+            .map(|(i, w)| {
+                let units = match units {
+                    Units::Inline if i > 0 => Units::Worker,
+                    other => other,
+                };
+                self.exec.run_with(&self.clock, w, units)
+            })
             .collect::<Vec<_>>();
         let outs = futures_util::future::join_all(runs).await;
         let mut done = Vec::with_capacity(outs.len());
@@ -299,14 +312,21 @@ impl SimHandle {
     }
 
     /// Runs a closure that needs no session (parsing a big request, writing a big reply)
-    /// on the executor, charged to this session.
-    pub async fn compute<T, F>(&self, f: F) -> Result<T, ProtoError>
+    /// on the executor's workers as one unit of length `units`, charged to this session.
+    /// Never on the calling task, whatever `units` says: such a closure can take tens of
+    /// milliseconds (a 1,000-compartment scene's JSON), which on the reactor would hold up
+    /// every connection that shares its thread.
+    pub async fn compute<T, F>(&self, units: Units, f: F) -> Result<T, ProtoError>
     where
         T: Send + 'static,
         F: FnOnce() -> T + Send + 'static,
     {
+        let units = match units {
+            Units::Inline => Units::Worker,
+            other => other,
+        };
         self.exec
-            .run(&self.clock, Once::new(f))
+            .run_with(&self.clock, Once::new(f), units)
             .await
             .map_err(|_| ProtoError::internal("the simulation workers have stopped"))
     }
@@ -325,10 +345,10 @@ pub trait SessionWork: Send + 'static {
         until: Instant,
     ) -> Option<Result<Self::Output, ProtoError>>;
 
-    /// Whether the first slice may run on the connection's task: by default when the
-    /// session's unit of work is small (see [`crate::exec::INLINE_UNIT`]).
-    fn may_run_inline(&self, session: &Session) -> bool {
-        session.unit_ns <= crate::exec::INLINE_UNIT.as_nanos() as f64
+    /// How long the work's units are, which says where it may run: by default those of
+    /// the session's environment (one integrator step, see [`Units::of_unit_ns`]).
+    fn units(&self, session: &Session) -> Units {
+        Units::of_unit_ns(session.unit_ns)
     }
 }
 

@@ -17,6 +17,7 @@ use crate::budget::{Account, Reservation};
 use crate::encoding::Encoding;
 use crate::error::{ErrorCode, ProtoError};
 use crate::escape::Escaped;
+use crate::exec::Units;
 use crate::limits::{
     Config, MAX_BATCH_LINE_BYTES, MAX_INDIVISIBLE_SECONDS, MAX_LINE_BYTES, MAX_STEPS_PER_ACTION,
 };
@@ -43,6 +44,7 @@ impl MakeRequest {
         let count = batch_count(self.count, self.autoreset.is_some(), ctx.config)?;
         ctx.sim
             .run(MakeWork {
+                compartments: compartments_hint(self.scene.as_ref()),
                 request: Some(self),
                 count,
                 account: ctx.sim.account().clone(),
@@ -72,9 +74,16 @@ struct PartialBatch {
     admitted: Admitted,
 }
 
+/// Arms of more compartments than this take `make` a long unit of work
+/// ([`Units::Long`]): building a 1,000-compartment arm's environment took tens of
+/// milliseconds, 100 compartments well under one.
+const LONG_MAKE_COMPARTMENTS: usize = 200;
+
 /// `make` as sliced work on the session.
 struct MakeWork {
     request: Option<MakeRequest>,
+    /// The arm's compartments, as far as the request tells before anything is built.
+    compartments: usize,
     count: Option<usize>,
     account: Arc<Account>,
     batch: Option<PartialBatch>,
@@ -106,10 +115,15 @@ impl SessionWork for MakeWork {
         Some(Ok(install_batch(session, partial)))
     }
 
-    /// Building an environment is one unit that can take long (a big arm's kernels): never
-    /// on the connection's task.
-    fn may_run_inline(&self, _session: &Session) -> bool {
-        false
+    /// Building an environment is one unit (reading and checking the scene, the kernels,
+    /// the first environment) that grows with the arm: never on the connection's task,
+    /// and a long unit for big arms (see [`LONG_MAKE_COMPARTMENTS`]).
+    fn units(&self, _session: &Session) -> Units {
+        if self.compartments > LONG_MAKE_COMPARTMENTS {
+            Units::Long
+        } else {
+            Units::Worker
+        }
     }
 }
 
@@ -287,6 +301,20 @@ fn admit(
         step_ns,
         unit_ns: cost.ns_per_integrator_step,
     })
+}
+
+/// The compartments of the arm a `make` asks for, as far as the request says before the
+/// scene is read (0 when only the scene can tell, e.g. an operator's scene file).
+fn compartments_hint(scene: Option<&SceneRef>) -> usize {
+    match scene {
+        Some(SceneRef::Name(name)) => generated_size(name).unwrap_or(0),
+        Some(SceneRef::Inline(map)) => map
+            .get("arm")
+            .and_then(|arm| arm.get("pairs"))
+            .and_then(Value::as_array)
+            .map_or(0, |pairs| pairs.len().saturating_sub(1)),
+        None => 0,
+    }
 }
 
 /// Checks a batch's `count` against the limit before anything is built;

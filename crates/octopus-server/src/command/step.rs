@@ -172,10 +172,10 @@ impl BatchStepRequest {
         let budget = CpuBudget::new(ctx.config.max_step_time);
         let per_call = integrator_steps_per_call(session.unit_ns);
         let parts = batch.split_for_step(&flat, ctx.sim.executor().slots(), &budget, per_call);
-        let inline = session.unit_ns <= crate::exec::INLINE_UNIT.as_nanos() as f64;
+        let units = crate::exec::Units::of_unit_ns(session.unit_ns);
         // If this future is dropped (the client left), the parts are cancelled and the
         // session, taken out above, goes with them.
-        let outputs = ctx.sim.run_parts(parts, inline).await;
+        let outputs = ctx.sim.run_parts(parts, units).await;
         let result = match outputs {
             Ok(outputs) => batch.join_step(outputs),
             Err(e) => {
