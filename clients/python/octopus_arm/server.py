@@ -107,7 +107,7 @@ class LocalServer:
         exe = find_server_binary(binary)
         self.args = [exe, "serve", "--port", "0"]
         if host is not None:
-            self.args += ["--host", host]
+            self.args += ["--bind", host]
         self.args += list(args)
         # stderr goes to a file (not a pipe nobody reads, which would block a chatty server).
         self._own_stderr = stderr is None
