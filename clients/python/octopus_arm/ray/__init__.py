@@ -9,6 +9,16 @@ Requires the ``ray`` extra (``pip install 'octopus-arm[ray]'``); docs/SCALING.md
   log whose ``octopus evaluate-summary`` is that of a single-machine run.
 """
 
+from ..evaluation import AgentCommand
+from .evaluate import ShardedEvaluation, evaluate_sharded, run_shard
 from .vector import OctopusArmRayVectorEnv, RayEnvError, split_envs
 
-__all__ = ["OctopusArmRayVectorEnv", "RayEnvError", "split_envs"]
+__all__ = [
+    "OctopusArmRayVectorEnv",
+    "RayEnvError",
+    "split_envs",
+    "evaluate_sharded",
+    "run_shard",
+    "ShardedEvaluation",
+    "AgentCommand",
+]

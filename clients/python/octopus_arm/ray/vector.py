@@ -253,6 +253,11 @@ class OctopusArmRayVectorEnv(VectorEnv):
         return len(self._slots)
 
     @property
+    def actors(self) -> List[Any]:
+        """The actor handles, in environment order (a killed one is replaced on the next call)."""
+        return [s.actor for s in self._slots]
+
+    @property
     def actor_info(self) -> List[Dict[str, Any]]:
         return [{k: v for k, v in s.where.items() if k != "spec"} for s in self._slots]
 
