@@ -21,7 +21,10 @@ Agents are given as a factory returning a *policy*: an object with ``act(observa
 (the action for the observation, ``step`` actions into the episode) and optionally
 ``start(spec, observation)`` called at each episode's start, as in
 ``clients/python/examples/agent.py``; or as an :class:`AgentCommand`, a program of any language
-that connects to the server itself.
+that connects to the server itself.  A policy runs in the process that holds the suite's
+secret, so only agents you trust may be policies; a competition's entries are programs (run
+without the secret's environment variable, and best as another user or in a container:
+docs/SCALING.md).
 
 Requires ``tomli_w`` (the ``ray`` extra) to write shard suites, and ``tomllib`` (Python 3.11)
 or ``tomli`` to read suites.
@@ -307,9 +310,12 @@ class AgentCommand:
     timeout: Optional[float] = None
     env: Optional[Mapping[str, str]] = None
 
-    def run(self, host: str, port: int) -> subprocess.CompletedProcess:
+    def run(self, host: str, port: int, hide: Sequence[str] = ()) -> subprocess.CompletedProcess:
+        """Run the program against ``host:port``; the environment variables named in ``hide``
+        (the suite's ``secret_env``) are removed from its environment."""
         argv = [a.replace("{host}", host).replace("{port}", str(port)) for a in self.argv]
-        env = None if self.env is None else {**os.environ, **self.env}
+        env = {k: v for k, v in os.environ.items() if k not in hide}
+        env.update(self.env or {})
         return subprocess.run(argv, capture_output=True, text=True, timeout=self.timeout, env=env)
 
 

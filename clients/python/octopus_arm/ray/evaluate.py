@@ -28,7 +28,7 @@ import ray.exceptions
 
 from ..client import Client
 from ..errors import ClientConnectionError, ClientTimeoutError, ProtocolError
-from ..evaluation import AgentCommand, append_log, load_suite, merge_logs, plan_shards, read_log, shard_suite_text
+from ..evaluation import AgentCommand, append_log, tomllib, load_suite, merge_logs, plan_shards, read_log, shard_suite_text
 from ..server import ServerStartError, spawn_server
 
 __all__ = ["evaluate_sharded", "run_shard", "ShardedEvaluation"]
@@ -67,7 +67,8 @@ def run_shard(
         output = ""
         try:
             if isinstance(agent, AgentCommand):
-                done = agent.run(server.host, server.port)
+                secret_env = tomllib.loads(suite_text).get("secret_env")
+                done = agent.run(server.host, server.port, hide=[secret_env] if secret_env else [])
                 output = done.stdout + done.stderr
                 if done.returncode != 0:
                     agent_error = f"agent exited with code {done.returncode}"
@@ -163,6 +164,11 @@ def evaluate_sharded(
 
     Returns:
         A :class:`ShardedEvaluation`.
+
+    Raises:
+        TimeoutError: Shards still running at ``timeout`` (cancelled; nothing is merged).
+        RuntimeError: Shards that failed after their retries; the agents all of whose shards
+            finished are merged and appended first.
     """
     if not agents:
         raise ValueError("no agents to evaluate")
@@ -200,20 +206,33 @@ def evaluate_sharded(
         raise TimeoutError(f"{len(pending)} shard(s) did not finish within {timeout} s: {', '.join(missing)}")
     out = ShardedEvaluation(results, [[parsed.scenes[i].label for i in g] for g in groups])
     by_agent: Dict[str, List[Any]] = {name: [None] * len(texts) for name in agents}
+    failed: List[str] = []
     for ref, (name, k) in refs.items():
-        by_agent[name][k] = ray.get(ref)  # raises the shard's error once its retries are spent
+        try:
+            by_agent[name][k] = ray.get(ref)
+        except Exception as exc:  # the shard's error once its retries are spent
+            failed.append(f"{name}#{k}: {type(exc).__name__}: {str(exc).strip().splitlines()[-1]}")
     out.wall_s = time.monotonic() - started
     for name, shards in by_agent.items():
         paths = []
         for k, shard in enumerate(shards):
+            if shard is None:
+                continue
             path = shard_dir / f"{name}-{k}.jsonl"
             path.write_text(shard["log"])
             paths.append(path)
         out.shard_logs[name] = paths
+        if any(shard is None for shard in shards):
+            continue  # kept as shard logs, not merged: the agent's run would lack scenes
         out.agent_errors[name] = [s["agent_error"] for s in shards]
         logs = [s["log"] for s in shards]
         logged = {r["agent"] for log in logs for r in read_log(log)}
         merged = merge_logs(parsed, logs, agent=name if name in logged else None)
         append_log(results, merged)
         out.runs[name] = merged
+    if failed:
+        raise RuntimeError(
+            f"{len(failed)} shard(s) failed after their retries (the other agents' runs are in "
+            f"{results}, every finished shard's log in {shard_dir}): " + "; ".join(failed)
+        )
     return out

@@ -327,7 +327,13 @@ class OctopusArmRayVectorEnv(VectorEnv):
         """Each call's result, or the exception it ended with (a timeout included); waits at
         most ``timeout`` seconds for all of them together."""
         refs = [ref for _, ref in calls]
-        ready, _ = ray.wait(refs, num_returns=len(refs), timeout=timeout)
+        deadline = time.monotonic() + timeout
+        try:  # the common case, in one call (a wait and a get per actor cost more)
+            return list(ray.get(refs, timeout=timeout))
+        except Exception:
+            pass
+        left = max(0.0, deadline - time.monotonic())
+        ready, _ = ray.wait(refs, num_returns=len(refs), timeout=left)
         done = set(ready)
         out: List[Any] = []
         for ref in refs:
