@@ -2,9 +2,9 @@
 
 * The Ray vector env over M actors equals the single-server vector env step for step, for
   the same seeds, whatever M is (M = 1, 2; both autoreset modes; a partial reset included).
-* An actor killed mid-run (``ray.kill``), and an actor whose server is killed, are replaced:
-  the run goes on, the failure is in ``infos``, and the replaced environments start exactly
-  the episodes they would have played next.
+* An actor killed mid-run (``ray.kill``), an actor whose server is killed, and one whose
+  server hangs are replaced: the run goes on, the failure is in ``infos``, and the replaced
+  environments start exactly the episodes they would have played next.
 * Sharded evaluation: a suite's scenes split over two shards and merged give the
   ``octopus evaluate-summary`` of one server playing the whole suite, for a policy agent and
   a program agent.
@@ -193,6 +193,28 @@ def test_a_killed_actor_is_replaced_and_the_run_finishes(local_ray, server, mode
         assert "actor 0 (envs 0..1" in envs.failures[1]["error"]
         obs, infos = envs.reset(seed=40)  # and a whole reset works on the new actors
         np.testing.assert_array_equal(obs[3], episode_start(server, 43, 0))
+    finally:
+        envs.close()
+
+
+def test_a_hung_actor_is_replaced_after_the_step_timeout(local_ray):
+    # The server under actor 0 stops answering (SIGSTOP): the step must not hang. The
+    # timeout is long beside a step of two small arms (milliseconds) even on a loaded machine.
+    envs = ray_env(2, 2, step_timeout=10.0)
+    try:
+        envs.reset(seed=5)
+        stopped = envs.actor_info[0]["server_pid"]
+        os.kill(stopped, signal.SIGSTOP)
+        try:
+            obs, rewards, terminated, truncated, infos = envs.step(np.full((2, envs.single_action_space.shape[0]), 0.5))
+        finally:
+            if not process_gone(stopped):
+                os.kill(stopped, signal.SIGCONT)
+        assert envs.restarts == [1, 0]
+        assert list(infos["_failure"]) == [True, False] and "GetTimeoutError" in infos["failure"][0]
+        assert list(truncated) == [True, False]
+        wait_for(lambda: process_gone(stopped), "the hung actor's server to exit")
+        envs.step(np.full((2, envs.single_action_space.shape[0]), 0.5))
     finally:
         envs.close()
 
