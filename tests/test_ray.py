@@ -191,6 +191,13 @@ def test_a_killed_actor_is_replaced_and_the_run_finishes(local_ray, server, mode
             assert envs.observation_space.contains(obs)
         assert envs.restarts == [1, 1] and len(envs.failures) == 2
         assert "actor 0 (envs 0..1" in envs.failures[1]["error"]
+
+        # And a crash of an actor's process (SIGKILL, as the OOM killer does) leaves no server.
+        crashed = envs.actor_info[1]
+        os.kill(crashed["pid"], signal.SIGKILL)
+        wait_for(lambda: process_gone(crashed["server_pid"]), "the crashed actor's server to exit")
+        envs.step(act())
+        assert envs.restarts == [1, 2]
         obs, infos = envs.reset(seed=40)  # and a whole reset works on the new actors
         np.testing.assert_array_equal(obs[3], episode_start(server, 43, 0))
     finally:

@@ -85,6 +85,34 @@ def find_server_binary(binary: Union[str, Path, None] = None) -> str:
     )
 
 
+def _parent_death_signal() -> Optional[Any]:
+    """A ``preexec_fn`` that makes the child get SIGTERM when this process dies, however it
+    dies (Linux ``PR_SET_PDEATHSIG``); ``None`` where that does not exist.
+
+    It runs between fork and exec, so it only calls ``prctl`` (libc is loaded here, before
+    the fork) and checks that the parent did not die before the call took effect. The signal
+    comes when the *thread* that started the child ends: start it from a thread that lives
+    as long as the process (a Ray actor's or task's main thread does).
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        prctl = libc.prctl
+    except (OSError, AttributeError):  # pragma: no cover - unusual libc
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(1, int(signal.SIGTERM), 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+        if os.getppid() != parent:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
+
+
 class LocalServer:
     """A running ``octopus serve --port 0`` child process.
 
@@ -93,6 +121,9 @@ class LocalServer:
         port: Its TCP port.
         args: The command line.
         proc: The :class:`subprocess.Popen`.
+
+    With ``die_with_parent`` (Linux) the server gets SIGTERM when the process that started it
+    dies, even by SIGKILL, so that a crashed Ray worker leaves no server behind.
         stdout_lines: Its stdout so far (the first line is the address).
     """
 
@@ -103,6 +134,7 @@ class LocalServer:
         host: Optional[str] = None,
         startup_timeout: float = 30.0,
         stderr: Optional[IO[bytes]] = None,
+        die_with_parent: bool = False,
     ) -> None:
         exe = find_server_binary(binary)
         self.args = [exe, "serve", "--port", "0"]
@@ -113,7 +145,11 @@ class LocalServer:
         self._own_stderr = stderr is None
         self.stderr: IO[bytes] = tempfile.TemporaryFile() if stderr is None else stderr
         self.proc = subprocess.Popen(
-            self.args, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=self.stderr
+            self.args,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=self.stderr,
+            preexec_fn=_parent_death_signal() if die_with_parent else None,
         )
         self.stdout_lines: List[str] = []
         self._first_line = threading.Event()
@@ -195,7 +231,7 @@ def spawn_server(*args: str, **kwargs: Any) -> LocalServer:
     """Start ``octopus serve --port 0 ARGS...`` and return it once it listens.
 
     Keyword arguments are those of :class:`LocalServer` (``binary``, ``host``,
-    ``startup_timeout``, ``stderr``).
+    ``startup_timeout``, ``stderr``, ``die_with_parent``).
 
     Raises:
         ServerStartError: No binary, or it did not start.

@@ -3,8 +3,9 @@ on the actor's node and one batched session on it.
 
 The server listens on the node's loopback interface only: the driver never connects to it,
 observations and actions travel through Ray, so no server port has to be open between nodes.
-Ray puts each worker in a process group of its own and cleans it up when the worker exits,
-so a killed actor takes its server with it (``tests/test_ray.py`` checks this).
+A killed actor takes its server with it: recent Ray versions clean up a dead worker's process
+group, and the server is started with ``die_with_parent`` (it gets SIGTERM when the actor's
+process dies) for the versions and settings that do not (``tests/test_ray.py`` checks both).
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ class EnvWorker:
     ) -> None:
         # The default --bind is loopback: nothing but this actor reaches the server.
         args = ["--log-level", "warn", *server_args]
-        self.server = spawn_server(*args, binary=binary, startup_timeout=startup_timeout)
+        self.server = spawn_server(*args, binary=binary, startup_timeout=startup_timeout, die_with_parent=True)
         try:
             self.env = OctopusArmVectorEnv(
                 num_envs, host=self.server.host, port=self.server.port, **dict(env_kwargs)

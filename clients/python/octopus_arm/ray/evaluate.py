@@ -62,7 +62,8 @@ def run_shard(
         suite_path.write_text(suite_text)
         log_path = Path(tmp) / "results.jsonl"
         server = spawn_server("--log-level", "warn", "--evaluate", str(suite_path), "--results",
-                              str(log_path), *server_args, binary=binary, startup_timeout=startup_timeout)
+                              str(log_path), *server_args, binary=binary, startup_timeout=startup_timeout,
+                              die_with_parent=True)
         agent_error: Optional[str] = None
         output = ""
         try:
