@@ -328,3 +328,20 @@ def test_sharded_evaluation_merges_into_the_single_server_summary(local_ray, sta
                            capture_output=True, text=True, timeout=120)
     assert check.returncode == 0 and "16 episode(s) match" in check.stdout, check.stdout + check.stderr
     assert load_suite(suite).labels == ["arm-3", "food-moved", "arm-2"]
+
+
+def test_the_command_line_runs_a_sharded_evaluation(local_ray, tmp_path, capsys):
+    from octopus_arm.ray.__main__ import main
+
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE.replace("episodes = 3", "episodes = 1"))
+    log = tmp_path / "results.jsonl"
+    agent = (f"{sys.executable} {REPO / 'clients/python/examples/agent.py'} --host {{host}} "
+             "--port {port} --evaluate --policy random --agent cli")
+    assert main(["evaluate", str(suite), "--results", str(log), "--agent", f"cli={agent}",
+                 "--shards", "2", "--binary", str(octopus_bin()), "--timeout", "600"]) == 0
+    out = capsys.readouterr().out
+    assert "2 shard(s)" in out and "agent cli (complete)" in out, out
+    tables = summary_tables(log)
+    assert len(tables) == 1 and "agent cli-random" in tables[0] and "(complete)" in tables[0]
+    assert re.search(r"^total\s+4\s+0\s", tables[0], re.M), tables[0]

@@ -53,7 +53,8 @@ def main(argv: Optional[List[str]] = None) -> int:
         if var not in os.environ:
             p.error(f"--forward-secret {var}: not set in this environment")
         secrets[var] = os.environ[var]
-    ray.init(address=args.address)
+    if not ray.is_initialized():
+        ray.init(address=args.address)
     report = evaluate_sharded(args.suite, agents, args.results, num_shards=args.shards,
                               binary=args.binary, timeout=args.timeout, secret_env=secrets or None)
     print(f"{len(report.shards)} shard(s): " + " | ".join(", ".join(s) for s in report.shards))

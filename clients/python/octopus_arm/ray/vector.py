@@ -225,6 +225,7 @@ class OctopusArmRayVectorEnv(VectorEnv):
         spec = self._slots[0].where["spec"]
         for slot in self._slots[1:]:
             if slot.where["spec"] != spec:
+                self.close()
                 raise RayEnvError(f"actor {slot.index} made a different spec than actor 0: "
                                   "are the workers' server binaries the same version?")
         self.octopus_spec = spec
