@@ -345,3 +345,13 @@ def test_the_command_line_runs_a_sharded_evaluation(local_ray, tmp_path, capsys)
     tables = summary_tables(log)
     assert len(tables) == 1 and "agent cli-random" in tables[0] and "(complete)" in tables[0]
     assert re.search(r"^total\s+4\s+0\s", tables[0], re.M), tables[0]
+
+
+def test_an_agent_program_that_hangs_is_stopped_and_reported(local_ray, tmp_path):
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE)
+    hang = AgentCommand([sys.executable, "-c", "import time; time.sleep(600)"], timeout=3)
+    report = evaluate_sharded(suite, {"sleeper": hang}, tmp_path / "r.jsonl", num_shards=2,
+                              binary=str(octopus_bin()), timeout=600)
+    assert report.agent_errors == {"sleeper": ["agent did not finish within 3 s"] * 2}
+    assert report.runs == {"sleeper": []}, "it never connected: no run, nothing merged"

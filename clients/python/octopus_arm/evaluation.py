@@ -210,8 +210,9 @@ def _sum(values: Iterable[float]) -> float:
 def merge_logs(suite: Suite, shard_logs: Sequence[str], agent: Optional[str] = None) -> List[Dict[str, Any]]:
     """One agent's shard runs (one results log text per shard) merged into one run.
 
-    Each shard log must hold exactly one run of ``agent`` (or of its only agent when ``agent``
-    is ``None``).  The merged run's episode lines keep every field, take the suite's
+    Each shard log must hold one run of ``agent`` (or of its only agent when ``agent`` is
+    ``None``), or none when the agent never connected to that shard's server (then the merged
+    run lacks those scenes and is not ``complete``; with no run at all the merge is empty).  The merged run's episode lines keep every field, take the suite's
     ``scene_index`` and gain ``shard`` (the shard's position in ``shard_logs``) and
     ``shard_run`` (the shard's own run id); its ``run`` is the first shard's run id followed
     by ``/shards-N``.  Its summary line is ``complete`` when every shard's was, scored by
@@ -228,9 +229,13 @@ def merge_logs(suite: Suite, shard_logs: Sequence[str], agent: Optional[str] = N
     runs: List[str] = []
     agents = set()
     seen_scenes: Dict[str, int] = {}
+    missing = 0
     for k, text in enumerate(shard_logs):
         records = [r for r in read_log(text) if agent is None or r.get("agent") == agent]
         shard_runs = sorted({r["run"] for r in records})
+        if not shard_runs:  # the agent never connected: its scenes have no lines at all
+            missing += 1
+            continue
         if len(shard_runs) != 1:
             raise ValueError(f"shard {k}: expected one run of agent {agent!r}, found {len(shard_runs)}")
         runs.append(shard_runs[0])
@@ -253,13 +258,15 @@ def merge_logs(suite: Suite, shard_logs: Sequence[str], agent: Optional[str] = N
         summaries.append(summary)
     if len(agents) > 1:
         raise ValueError(f"the shard logs hold several agents ({sorted(agents)}): name one")
-    run = f"{runs[0]}/shards-{len(shard_logs)}" if runs else "empty"
+    if not runs:
+        return []
+    run = f"{runs[0]}/shards-{len(shard_logs)}"
     # A stable sort: within a scene, the order the shard's server wrote (episode order).
     episodes.sort(key=lambda e: (e["scene_index"], e["episode"]))
     for e in episodes:
         e["run"] = run
     score = score_episodes(episodes, suite.labels)
-    complete = all(s is not None and s.get("complete") for s in summaries)
+    complete = not missing and all(s is not None and s.get("complete") for s in summaries)
     walls = [float(s["wall_ms"]) if s else None for s in summaries]
     finished = [float(s["finished_at"]) for s in summaries if s] or [e["finished_at"] for e in episodes]
     summary_line: Dict[str, Any] = {
@@ -300,7 +307,8 @@ def append_log(path: Union[str, Path], records: Sequence[Mapping[str, Any]]) -> 
 @dataclass
 class AgentCommand:
     """An agent that is a program: ``argv`` with ``{host}`` and ``{port}`` replaced by the
-    evaluation server's address, run until it exits (at most ``timeout`` seconds).
+    evaluation server's address (and ``{agent}`` by the agent's name), run until it exits (at
+    most ``timeout`` seconds; then it is killed and the rest of its shard is not played).
 
     Example: ``AgentCommand(["python3", "agent.py", "--port", "{port}", "--evaluate",
     "--agent", "my-bot"])``.  The program must be on the worker that runs the shard.
@@ -310,10 +318,11 @@ class AgentCommand:
     timeout: Optional[float] = None
     env: Optional[Mapping[str, str]] = None
 
-    def run(self, host: str, port: int, hide: Sequence[str] = ()) -> subprocess.CompletedProcess:
+    def run(self, host: str, port: int, hide: Sequence[str] = (), agent: str = "") -> subprocess.CompletedProcess:
         """Run the program against ``host:port``; the environment variables named in ``hide``
         (the suite's ``secret_env``) are removed from its environment."""
-        argv = [a.replace("{host}", host).replace("{port}", str(port)) for a in self.argv]
+        argv = [a.replace("{host}", host).replace("{port}", str(port)).replace("{agent}", agent)
+                for a in self.argv]
         env = {k: v for k, v in os.environ.items() if k not in hide}
         env.update(self.env or {})
         return subprocess.run(argv, capture_output=True, text=True, timeout=self.timeout, env=env)

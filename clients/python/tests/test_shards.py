@@ -124,6 +124,13 @@ def test_an_unfinished_shard_leaves_the_run_without_summary_and_an_incomplete_on
     assert merged[-1]["complete"] is False and merged[-1]["scenes"][0]["aborted"] == 1
 
 
+def test_a_shard_the_agent_never_connected_to_leaves_the_run_incomplete(suite):
+    played = log(episode("arm8", 0, 1.0, "x-1"), summary("x-1"))
+    merged = merge_logs(suite, [played, ""])
+    assert [l["kind"] for l in merged] == ["episode", "summary"] and merged[-1]["complete"] is False
+    assert merge_logs(suite, ["", ""]) == []
+
+
 def test_bad_shard_sets_are_refused(suite):
     one = log(episode("arm8", 0, 1.0, "x-1"), summary("x-1"))
     with pytest.raises(ValueError, match="in shards 0 and 1"):

@@ -6,7 +6,7 @@
     octopus evaluate-summary results.jsonl
 
 Each ``--agent NAME=COMMAND`` is a program run on the workers with ``{host}`` and ``{port}``
-replaced by its shard server's address (see docs/SCALING.md).  Prints each agent's merged
+replaced by its shard server's address and ``{agent}`` by NAME (see docs/SCALING.md).  Prints each agent's merged
 table, as ``octopus evaluate-summary`` would.
 """
 

@@ -17,6 +17,8 @@ of the shard as not played, and the merged run is ``incomplete``.
 
 from __future__ import annotations
 
+import re
+import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, field
@@ -69,10 +71,17 @@ def run_shard(
         try:
             if isinstance(agent, AgentCommand):
                 secret_env = tomllib.loads(suite_text).get("secret_env")
-                done = agent.run(server.host, server.port, hide=[secret_env] if secret_env else [])
-                output = done.stdout + done.stderr
-                if done.returncode != 0:
-                    agent_error = f"agent exited with code {done.returncode}"
+                try:
+                    done = agent.run(server.host, server.port, hide=[secret_env] if secret_env else [],
+                                     agent=agent_name)
+                    output = done.stdout + done.stderr
+                    if done.returncode != 0:
+                        agent_error = f"agent exited with code {done.returncode}"
+                except subprocess.TimeoutExpired as exc:  # killed; the rest is not played
+                    agent_error = f"agent did not finish within {exc.timeout} s"
+                if not server.running():
+                    raise ServerStartError(f"the evaluation server exited ({server.proc.returncode}) "
+                                           f"while the agent played: {server.log()[-500:]}")
             else:
                 policy = agent()
                 client = Client(server.host, server.port, timeout=client_timeout)
@@ -219,7 +228,7 @@ def evaluate_sharded(
         for k, shard in enumerate(shards):
             if shard is None:
                 continue
-            path = shard_dir / f"{name}-{k}.jsonl"
+            path = shard_dir / f"{re.sub(r'[^A-Za-z0-9._-]', '_', name)}-{k}.jsonl"
             path.write_text(shard["log"])
             paths.append(path)
         out.shard_logs[name] = paths
@@ -229,7 +238,8 @@ def evaluate_sharded(
         logs = [s["log"] for s in shards]
         logged = {r["agent"] for log in logs for r in read_log(log)}
         merged = merge_logs(parsed, logs, agent=name if name in logged else None)
-        append_log(results, merged)
+        if merged:  # an agent that never connected has no run
+            append_log(results, merged)
         out.runs[name] = merged
     if failed:
         raise RuntimeError(
