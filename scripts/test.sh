@@ -40,7 +40,7 @@ fi
 # VecEnv against a manual loop, a PPO smoke run) are opt-in: OCTOPUS_TEST_SB3=1 installs it
 # and runs them; without it they skip (the same-step autoreset they rely on is tested without
 # SB3 in tests/test_vector_env.py and crates/octopus-server/tests/batch.rs).
-# `ray` (about 35 s to install here, no CUDA) runs tests/test_ray.py: the vector env over Ray
+# `ray` (20-35 s to install here, 250 MB, no CUDA) runs tests/test_ray.py: the vector env over Ray
 # actors and sharded evaluation, on a local Ray instance the test starts (docs/SCALING.md).
 extras="gym,video,test,ray"
 if [ "${OCTOPUS_TEST_SB3:-0}" != 0 ]; then
