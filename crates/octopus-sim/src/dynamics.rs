@@ -22,7 +22,11 @@ use crate::scene::{Scene, TaskSpec};
 pub struct Dynamics {
     /// Index layout.
     pub layout: Layout,
-    /// Particle scratch arrays.
+    /// Particle scratch arrays of the reference terms ([`compute_forces`]); [`load`] places a
+    /// state in them. The compiled kernels keep arrays of their own and read only `active`.
+    ///
+    /// [`compute_forces`]: Dynamics::compute_forces
+    /// [`load`]: Dynamics::load
     pub bodies: Bodies,
     /// Force terms the scene needs, in application order. They describe the assembly and are
     /// what [`compute_forces`](Dynamics::compute_forces) evaluates; [`derivative`] uses the
@@ -281,7 +285,7 @@ impl OdeSystem for Dynamics {
 
     fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
         if let Some(k) = &mut self.kernel {
-            return k.derivative(&self.base, &mut self.bodies, &self.activation, y, dy);
+            return k.derivative(&self.base, &self.bodies.active, &self.activation, y, dy);
         }
         self.load(y);
         self.compute_forces();

@@ -4,7 +4,6 @@ mod common;
 
 use octopus_sim::bodies::Bodies;
 use octopus_sim::forces::Repulsion;
-use octopus_sim::integrators::OdeSystem;
 use octopus_sim::math::Vec2;
 use octopus_sim::scene::{Food, TaskSpec};
 use octopus_sim::{Constants, Env, ResetOptions, Scene, Variant};
@@ -224,8 +223,7 @@ fn a_squeezed_compartment_returns_towards_its_desired_area() {
         env.set_state(&state).unwrap();
         let mut d = env.dynamics().clone();
         let area = |d: &mut octopus_sim::dynamics::Dynamics, y: &[f64]| {
-            let mut dy = vec![0.0; y.len()];
-            d.derivative(y, &mut dy);
+            d.load(y);
             let p = &d.bodies.pos;
             octopus_sim::math::quad_area(p[0], p[1], p[3], p[2])
         };

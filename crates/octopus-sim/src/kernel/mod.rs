@@ -22,13 +22,15 @@
 //! The kernels are compiled twice, for plain x86-64 and for AVX2, chosen when the processor
 //! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
 
+mod compartment;
 mod ladder;
 mod lanes;
 mod repulsion;
+mod sweep;
 pub(crate) mod vector;
 mod weight;
 
-use crate::bodies::{Bodies, Layout};
+use crate::bodies::Layout;
 use crate::forces::{Base, ForceTerm};
 use crate::math::Vec2;
 
@@ -197,12 +199,12 @@ impl ArmKernel {
         Some(k)
     }
 
-    /// Writes `f(y)` into `dy` and the particle positions and velocities into `bodies` (its
-    /// forces are left alone).
+    /// Writes `f(y)` into `dy`; `active` (indexed like the reference's particles) says which
+    /// food has not been eaten.
     pub fn derivative(
         &mut self,
         base: &Base,
-        bodies: &mut Bodies,
+        active: &[bool],
         activation: &[f64],
         y: &[f64],
         dy: &mut [f64],
@@ -213,10 +215,10 @@ impl ArmKernel {
             // compiled with that target feature requires of its caller.
             #[allow(unsafe_code)]
             unsafe {
-                return self.derivative_avx2(base, bodies, activation, y, dy);
+                return self.derivative_avx2(base, active, activation, y, dy);
             }
         }
-        self.evaluate::<V4>(base, bodies, activation, y, dy)
+        self.evaluate::<V4>(base, active, activation, y, dy)
     }
 
     /// Runs the portable kernels even where AVX2 is available (for tests).
@@ -232,24 +234,24 @@ impl ArmKernel {
     unsafe fn derivative_avx2(
         &mut self,
         base: &Base,
-        bodies: &mut Bodies,
+        active: &[bool],
         activation: &[f64],
         y: &[f64],
         dy: &mut [f64],
     ) {
-        self.evaluate::<Avx>(base, bodies, activation, y, dy)
+        self.evaluate::<Avx>(base, active, activation, y, dy)
     }
 
     #[inline(always)]
     fn evaluate<L: Lane>(
         &mut self,
         base: &Base,
-        bodies: &mut Bodies,
+        active: &[bool],
         activation: &[f64],
         y: &[f64],
         dy: &mut [f64],
     ) {
-        self.load::<L>(base, bodies, y);
+        self.load::<L>(base, active, y);
         self.forces::<L>(activation);
         let p = &self.p;
         let (u0, l0) = (0, p.stride);
@@ -289,7 +291,7 @@ impl ArmKernel {
 
     /// Places the base from `(θ, ω)` and copies every other particle out of the state.
     #[inline(always)]
-    fn load<L: Lane>(&mut self, base: &Base, bodies: &mut Bodies, y: &[f64]) {
+    fn load<L: Lane>(&mut self, base: &Base, active: &[bool], y: &[f64]) {
         let p = &mut self.p;
         let (c, s) = (p.c, p.stride);
         let [pu, pl, vu, vl] = base.placement(y[0], y[1]);
@@ -323,29 +325,15 @@ impl ArmKernel {
         for (k, q) in yf.chunks_exact(4).enumerate() {
             (p.px[f + k], p.py[f + k], p.vx[f + k], p.vy[f + k]) = (q[0], q[1], q[2], q[3]);
         }
-        // The reference's scratch arrays hold the evaluated state too.
-        let pos: &mut [f64] = bytemuck::cast_slice_mut(&mut bodies.pos);
-        let vel: &mut [f64] = bytemuck::cast_slice_mut(&mut bodies.vel);
-        let mut k = 0;
-        for range in p.sections() {
-            let n = range.len();
-            pairs::<L>(
-                &mut pos[2 * k..2 * (k + n)],
-                &p.px[range.clone()],
-                &p.py[range.clone()],
-            );
-            pairs::<L>(
-                &mut vel[2 * k..2 * (k + n)],
-                &p.vx[range.clone()],
-                &p.vy[range],
-            );
-            k += n;
-        }
-        for (a, b) in self.active[f..]
-            .iter_mut()
-            .zip(&bodies.active[2 * (c + 1)..])
-        {
+        let mut changed = false;
+        for (a, b) in self.active[f..].iter_mut().zip(&active[2 * (c + 1)..]) {
+            changed |= *a != *b;
             *a = *b;
+        }
+        if changed {
+            if let Some(r) = &mut self.repulsion {
+                r.invalidate();
+            }
         }
     }
 
@@ -424,22 +412,6 @@ fn write<L: Lane>(d: &mut [f64], from: [&[f64]; 5]) {
     for (k, q) in rest.chunks_exact_mut(4).enumerate() {
         let i = first + k;
         q.copy_from_slice(&[vx[i], vy[i], fx[i] * im[i], fy[i] * im[i]]);
-    }
-}
-
-/// Writes `(x[i], y[i])` pairs into `out`, four at a time.
-#[inline(always)]
-fn pairs<L: Lane>(out: &mut [f64], x: &[f64], y: &[f64]) {
-    let (groups, rest) = out.as_chunks_mut::<8>();
-    for (g, o) in groups.iter_mut().enumerate() {
-        let (o, _) = o.as_chunks_mut::<4>();
-        let [a, b] = L::interleave(L::load(x, 4 * g), L::load(y, 4 * g));
-        a.put(&mut o[0]);
-        b.put(&mut o[1]);
-    }
-    let first = 4 * groups.len();
-    for (k, o) in rest.chunks_exact_mut(2).enumerate() {
-        (o[0], o[1]) = (x[first + k], y[first + k]);
     }
 }
 
