@@ -11,7 +11,7 @@
 
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
-use crate::integrators::OdeSystem;
+use crate::integrators::{Integrator, OdeSystem};
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
@@ -246,6 +246,41 @@ impl Dynamics {
         }
     }
 
+    /// Length of the state in the compiled kernels' own layout, when they are compiled (see
+    /// [`advance`](Dynamics::advance)).
+    pub(crate) fn arrays_len(&self) -> Option<usize> {
+        self.kernel.as_ref().map(ArmKernel::arrays_len)
+    }
+
+    /// Advances `y` over one action with `stepper`, with the current activations. With
+    /// `arrays` (a buffer of [`arrays_len`](Dynamics::arrays_len), for a stepper built for
+    /// that length) the integrator works on the kernels' own layout, copied in and out once
+    /// per action; it must then update entries one by one (RK4, symplectic Euler), so that
+    /// the result is the same bits as in the observation's layout.
+    pub(crate) fn advance<I: Integrator>(
+        &mut self,
+        stepper: &mut I,
+        y: &mut [f64],
+        arrays: Option<&mut [f64]>,
+        h: f64,
+        steps: u32,
+    ) {
+        match (&mut self.kernel, arrays) {
+            (Some(kernel), Some(z)) => {
+                kernel.to_arrays(y, z);
+                kernel.set_activation(&self.activation);
+                let mut sys = Arrays {
+                    kernel,
+                    base: &self.base,
+                    active: &self.bodies.active,
+                };
+                stepper.advance(&mut sys, z, h, steps);
+                sys.kernel.from_arrays(z, y);
+            }
+            _ => stepper.advance(self, y, h, steps),
+        }
+    }
+
     /// Writes the state vector into the particle arrays (placing the base from `(θ, ω)`).
     pub fn load(&mut self, y: &[f64]) {
         self.base.place(y[0], y[1], &mut self.bodies);
@@ -303,6 +338,28 @@ impl OdeSystem for Dynamics {
                 dy[o..o + 4].fill(0.0);
             }
         }
+    }
+}
+
+/// The compiled model on the kernels' own state layout.
+struct Arrays<'a> {
+    kernel: &'a mut ArmKernel,
+    base: &'a Base,
+    active: &'a [bool],
+}
+
+impl OdeSystem for Arrays<'_> {
+    fn dim(&self) -> usize {
+        self.kernel.arrays_len()
+    }
+
+    #[inline]
+    fn velocity_of(&self, i: usize) -> Option<usize> {
+        self.kernel.arrays_velocity_of(i)
+    }
+
+    fn derivative(&mut self, z: &[f64], dz: &mut [f64]) {
+        self.kernel.derivative_arrays(self.base, self.active, z, dz);
     }
 }
 

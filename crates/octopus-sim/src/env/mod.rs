@@ -12,9 +12,9 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::dynamics::Dynamics;
 use crate::error::{EnvError, SceneError};
-use crate::integrators::{Integrator, Stepper};
+use crate::integrators::Stepper;
 use crate::math::{v2, Vec2};
-use crate::scene::{OffsetBox, Scene, TaskSpec};
+use crate::scene::{IntegratorKind, OffsetBox, Scene, TaskSpec};
 use crate::task::{quad_contains, FoodTracker, TargetTracker, Tracker};
 
 /// An octopus arm environment built from one scene.
@@ -39,6 +39,8 @@ pub struct Env {
     y: Vec<f64>,
     /// The state before the current step, restored on divergence.
     y_prev: Vec<f64>,
+    /// The state in the kernels' own layout while a step integrates there.
+    arrays: Option<Vec<f64>>,
     /// The scene's initial state, before any per-reset randomisation.
     initial: Vec<f64>,
     tracker: Tracker,
@@ -89,12 +91,19 @@ impl Env {
             TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
         };
         let spec = EnvSpec::new(&scene, &layout);
-        let stepper = Stepper::new(&scene.integrator, layout.state_len());
+        // NOTE: methods that update the state entry by entry integrate in the kernels' own
+        // layout (the same bits, fewer copies per evaluation); the others in the observation's.
+        let arrays = match scene.integrator.method {
+            IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler => dynamics.arrays_len(),
+            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => None,
+        };
+        let stepper = Stepper::new(&scene.integrator, arrays.unwrap_or(layout.state_len()));
         Ok(Env {
             spec,
             stepper,
             y: initial.clone(),
             y_prev: initial.clone(),
+            arrays: arrays.map(|n| vec![0.0; n]),
             initial,
             tracker,
             dynamics,
@@ -286,8 +295,13 @@ impl Env {
         self.dynamics.activation.copy_from_slice(action);
         self.y_prev.copy_from_slice(&self.y);
         let i = self.scene.integrator;
-        self.stepper
-            .advance(&mut self.dynamics, &mut self.y, i.step, i.steps_per_action);
+        self.dynamics.advance(
+            &mut self.stepper,
+            &mut self.y,
+            self.arrays.as_deref_mut(),
+            i.step,
+            i.steps_per_action,
+        );
         self.elapsed += 1;
         let mut info = StepInfo {
             elapsed_steps: self.elapsed,

@@ -135,7 +135,10 @@ impl<L: Lane> Tip<L> {
     /// `cur` moved up one lane, this (the previous chunk) supplying lane 0.
     #[inline(always)]
     pub fn shifted(&self, cur: &Self) -> Self {
-        let s = |a: [L; 2], b: [L; 2]| [L::shift_in(a[0], b[0]), L::shift_in(a[1], b[1])];
+        #[inline(always)]
+        fn s<L: Lane>(a: [L; 2], b: [L; 2]) -> [L; 2] {
+            [L::shift_in(a[0], b[0]), L::shift_in(a[1], b[1])]
+        }
         Tip {
             pdt: s(self.pdt, cur.pdt),
             ptv: s(self.ptv, cur.ptv),
@@ -257,9 +260,10 @@ pub(crate) fn node<L: Lane>(
 ) -> [[L; 2]; 2] {
     let zero = L::splat(0.0);
     // Each node's friction factor `−k_f |v|`, once for both components.
-    let iso = t
-        .isotropic
-        .map(|nk| [norm(uv[0], uv[1]).scale(nk), norm(lv[0], lv[1]).scale(nk)]);
+    let iso = match t.isotropic {
+        Some(nk) => Some([norm(uv[0], uv[1]).scale(nk), norm(lv[0], lv[1]).scale(nk)]),
+        None => None,
+    };
     let mut out = [[zero; 2]; 2];
     for d in 0..2 {
         let (mut up, mut lo) = (zero, zero);

@@ -7,7 +7,7 @@
 //! chunk's last lane in front.
 
 use super::compartment::{compartment, node, Coeff, Corners, Side, Terms, Tip};
-use super::lanes::Lane;
+use super::lanes::{quads, quads_mut, Lane};
 use super::Particles;
 use crate::bodies::Layout;
 use crate::forces::{AnisotropicFriction, Muscles, Pressure};
@@ -133,18 +133,23 @@ impl Ladder {
         self.terms.isotropic = Some(-k);
     }
 
-    /// Sets the force on every arm node (upper and lower sections of `p.fx`, `p.fy`).
-    #[inline(always)]
-    pub fn run<L: Lane>(&mut self, p: &mut Particles, activation: &[f64]) {
-        let (c, n, s) = (self.c, self.chunks, p.stride);
+    /// Takes the muscle activations (`[dorsal, transversal, ventral]` per compartment) for the
+    /// evaluations that follow.
+    pub fn set_activation(&mut self, activation: &[f64]) {
         if self.terms.muscles.is_some() {
-            for (i, a) in activation.chunks_exact(3).take(c).enumerate() {
+            for (i, a) in activation.chunks_exact(3).take(self.c).enumerate() {
                 let act = &mut self.k[i / 4].act;
                 for m in 0..3 {
                     act[m][i % 4] = a[m];
                 }
             }
         }
+    }
+
+    /// Sets the force on every arm node (upper and lower sections of `p.fx`, `p.fy`).
+    #[inline(always)]
+    pub fn run<L: Lane>(&self, p: &mut Particles) {
+        let (c, n, s) = (self.c, self.chunks, p.stride);
         // NOTE: every array is viewed as exactly `n` chunks of four, taken into locals, so
         // that indexing needs no bounds checks and no address is reloaded after a store.
         // Node i is at offset 0 of its section, node i + 1 at offset 1.
@@ -234,7 +239,10 @@ impl Coefficients {
     /// Four compartments' coefficients as lanes.
     #[inline(always)]
     fn lanes<L: Lane>(&self) -> Coeff<L> {
-        let g = |a: &[[f64; 4]; 3]| [L::get(&a[0]), L::get(&a[1]), L::get(&a[2])];
+        #[inline(always)]
+        fn g<L: Lane>(a: &[[f64; 4]; 3]) -> [L; 3] {
+            [L::get(&a[0]), L::get(&a[1]), L::get(&a[2])]
+        }
         Coeff {
             rest: g(&self.rest),
             inv_rest: g(&self.inv_rest),
@@ -245,16 +253,4 @@ impl Coefficients {
             desired: L::get(&self.desired),
         }
     }
-}
-
-/// The first `n` chunks of four of `s`.
-#[inline(always)]
-fn quads(s: &[f64], n: usize) -> &[[f64; 4]] {
-    &s.as_chunks::<4>().0[..n]
-}
-
-/// The first `n` chunks of four of `s`, mutable.
-#[inline(always)]
-fn quads_mut(s: &mut [f64], n: usize) -> &mut [[f64; 4]] {
-    &mut s.as_chunks_mut::<4>().0[..n]
 }

@@ -78,6 +78,18 @@ pub(crate) trait Lane:
     }
 }
 
+/// The first `n` chunks of four of `s`.
+#[inline(always)]
+pub(crate) fn quads(s: &[f64], n: usize) -> &[[f64; 4]] {
+    &s.as_chunks::<4>().0[..n]
+}
+
+/// The first `n` chunks of four of `s`, mutable.
+#[inline(always)]
+pub(crate) fn quads_mut(s: &mut [f64], n: usize) -> &mut [[f64; 4]] {
+    &mut s.as_chunks_mut::<4>().0[..n]
+}
+
 /// Four values in an array.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct V4(pub [f64; 4]);

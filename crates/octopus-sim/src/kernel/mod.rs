@@ -22,7 +22,9 @@
 //! The kernels are compiled twice, for plain x86-64 and for AVX2, chosen when the processor
 //! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
 
+mod arrays;
 mod compartment;
+pub(crate) mod envs;
 mod ladder;
 mod lanes;
 mod repulsion;
@@ -38,7 +40,7 @@ use ladder::Ladder;
 #[cfg(target_arch = "x86_64")]
 use lanes::Avx;
 use lanes::{Lane, V4};
-use repulsion::SweepRepulsion;
+use repulsion::{Scan, SweepRepulsion};
 use weight::Weight;
 
 /// Positions, velocities and accumulated forces of every particle, as padded arrays: upper
@@ -110,6 +112,9 @@ pub(crate) struct ArmKernel {
     inv_mass: Vec<f64>,
     /// `active` of the food, indexed like the arrays.
     active: Vec<bool>,
+    /// `1` where a slot's particle moves by its own dynamics (arm nodes but the base pair,
+    /// uneaten food), `0` at the base pair, eaten food and padding.
+    moving: Vec<f64>,
     ladder: Ladder,
     /// `−k` of the food's friction (isotropic under either law).
     food_friction: Option<f64>,
@@ -139,6 +144,15 @@ impl ArmKernel {
         let mut k = ArmKernel {
             inv_mass: padded.iter().map(|m| 1.0 / m).collect(),
             active: vec![true; len],
+            moving: {
+                let mut m = vec![0.0; len];
+                for &i in &slots {
+                    m[i] = 1.0;
+                }
+                m[0] = 0.0;
+                m[p.stride] = 0.0;
+                m
+            },
             ladder: Ladder::new(c),
             food_friction: None,
             repulsion: None,
@@ -252,7 +266,8 @@ impl ArmKernel {
         dy: &mut [f64],
     ) {
         self.load::<L>(base, active, y);
-        self.forces::<L>(activation);
+        self.ladder.set_activation(activation);
+        self.forces::<L>(None);
         let p = &self.p;
         let (u0, l0) = (0, p.stride);
         dy[0] = y[1];
@@ -325,8 +340,19 @@ impl ArmKernel {
         for (k, q) in yf.chunks_exact(4).enumerate() {
             (p.px[f + k], p.py[f + k], p.vx[f + k], p.vy[f + k]) = (q[0], q[1], q[2], q[3]);
         }
+        self.take_active(active);
+    }
+
+    /// Copies the food's `active` flags (indexed like the reference's particles); when they
+    /// changed, the neighbour list and the moving slots follow.
+    #[inline(always)]
+    fn take_active(&mut self, active: &[bool]) {
+        let (c, f) = (self.p.c, self.p.food_range());
         let mut changed = false;
-        for (a, b) in self.active[f..].iter_mut().zip(&active[2 * (c + 1)..]) {
+        for (a, b) in self.active[f.clone()]
+            .iter_mut()
+            .zip(&active[2 * (c + 1)..])
+        {
             changed |= *a != *b;
             *a = *b;
         }
@@ -334,14 +360,17 @@ impl ArmKernel {
             if let Some(r) = &mut self.repulsion {
                 r.invalidate();
             }
+            for i in f {
+                self.moving[i] = if self.active[i] { 1.0 } else { 0.0 };
+            }
         }
     }
 
     /// Every compiled term, in the reference order.
     #[inline(always)]
-    fn forces<L: Lane>(&mut self, activation: &[f64]) {
+    fn forces<L: Lane>(&mut self, scan: Option<&Scan<L>>) {
         let p = &mut self.p;
-        self.ladder.run::<L>(p, activation);
+        self.ladder.run::<L>(p);
         // Food: its friction, starting from zero.
         for i in p.food_range() {
             let (vx, vy) = (p.vx[i], p.vy[i]);
@@ -354,7 +383,10 @@ impl ArmKernel {
             };
         }
         if let Some(t) = &mut self.repulsion {
-            t.apply::<L>(p, &self.active);
+            match scan {
+                Some(scan) => t.finish(p, &self.active, scan),
+                None => t.apply::<L>(p, &self.active),
+            }
         }
         if let Some(t) = &self.weight {
             t.apply::<L>(p, &self.active);

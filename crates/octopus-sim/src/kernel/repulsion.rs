@@ -2,7 +2,7 @@
 //! [`super::sweep`]): the bounding box and the neighbour list's displacement check four
 //! particles at a time, the sweep itself on the slots.
 
-use super::lanes::Lane;
+use super::lanes::{quads, Lane};
 use super::sweep::{Points, Sweep, SweepParams};
 use super::Particles;
 use crate::forces::Repulsion;
@@ -15,6 +15,8 @@ pub(crate) struct SweepRepulsion {
     /// The positions at the neighbour list's last build.
     built_x: Vec<f64>,
     built_y: Vec<f64>,
+    /// `1` at the particles' slots, `0` at padding.
+    valid: Vec<f64>,
 }
 
 /// The particle arrays' positions, by slot.
@@ -43,6 +45,13 @@ impl SweepRepulsion {
             sweep: Sweep::new(slots, len),
             built_x: vec![0.0; len],
             built_y: vec![0.0; len],
+            valid: {
+                let mut v = vec![0.0; len];
+                for &i in slots {
+                    v[i] = 1.0;
+                }
+                v
+            },
         })
     }
 
@@ -61,42 +70,43 @@ impl SweepRepulsion {
         self.sweep.invalidate();
     }
 
+    /// The positions at the list's last build and the slots' validity (`1` at a particle,
+    /// `0` at padding), as `n` chunks of four, for a [`Scan`].
+    #[inline(always)]
+    pub fn scan_views(&self, n: usize) -> [&[[f64; 4]]; 3] {
+        [
+            quads(&self.built_x, n),
+            quads(&self.built_y, n),
+            quads(&self.valid, n),
+        ]
+    }
+
     /// Adds the repulsion of every active pair closer than the threshold; `active` is indexed
     /// like the arrays.
     #[inline(always)]
     pub fn apply<L: Lane>(&mut self, p: &mut Particles, active: &[bool]) {
+        let n = p.px.len() / 4;
+        let (px, py) = (quads(&p.px, n), quads(&p.py, n));
+        let [bx, by, valid] = self.scan_views(n);
+        let mut scan = Scan::<L>::new();
+        for q in 0..n {
+            scan.add(L::get(&px[q]), L::get(&py[q]), [&bx[q], &by[q], &valid[q]]);
+        }
+        self.finish(p, active, &scan);
+    }
+
+    /// [`apply`](Self::apply) with the particles already scanned.
+    #[inline(always)]
+    pub fn finish<L: Lane>(&mut self, p: &mut Particles, active: &[bool], scan: &Scan<L>) {
         let pts = Slots {
             px: &p.px,
             py: &p.py,
         };
-        // The bounding box of every particle (min and max do not depend on the scan order).
-        // NOTE: lanes past a section's end are NaN, which the minimum and maximum ignore; so
-        // is a NaN coordinate, as `f64::min` and `f64::max` ignore it in the reference.
-        let (inf, nan) = (L::splat(f64::INFINITY), L::splat(f64::NAN));
-        let (mut lo_x, mut hi_x, mut lo_y, mut hi_y) = (inf, -inf, inf, -inf);
-        for range in p.sections() {
-            let mut i = range.start;
-            while i < range.end {
-                let valid = L::below(i, range.end);
-                let (x, y) = (
-                    L::load(pts.px, i).select(valid, nan),
-                    L::load(pts.py, i).select(valid, nan),
-                );
-                lo_x = x.min_into(lo_x);
-                hi_x = x.max_into(hi_x);
-                lo_y = y.min_into(lo_y);
-                hi_y = y.max_into(hi_y);
-                i += 4;
-            }
-        }
-        let along_x = hi_x.max_lane() - lo_x.min_lane() >= hi_y.max_lane() - lo_y.min_lane();
-        self.sweep.sort(along_x, &pts);
-        if self.sweep.stale() || self.moved_too_far::<L>(p) {
+        self.sweep.sort(if scan.along_x() { &p.px } else { &p.py });
+        if self.sweep.stale() || scan.moved() > self.params.moved {
             self.sweep.rebuild(&self.params, &pts, |i| active[i]);
-            for range in p.sections() {
-                self.built_x[range.clone()].copy_from_slice(&p.px[range.clone()]);
-                self.built_y[range.clone()].copy_from_slice(&p.py[range]);
-            }
+            self.built_x.copy_from_slice(&p.px);
+            self.built_y.copy_from_slice(&p.py);
         }
         let hits = self.sweep.hits(&self.params, &pts);
         let (fx, fy) = (&mut p.fx[..], &mut p.fy[..]);
@@ -107,22 +117,83 @@ impl SweepRepulsion {
             fy[h.b] -= h.fy;
         }
     }
+}
 
-    /// True when a particle has moved more than half the skin since the list was built.
+/// The bounding box of every particle (min and max do not depend on the scan order), and how
+/// far the farthest moved since the neighbour list was built, gathered four slots at a time.
+///
+/// NOTE: padding lanes are NaN for the box, which the minimum and maximum ignore; so is a NaN
+/// coordinate, as `f64::min` and `f64::max` ignore it in the reference. Padding is unchanged
+/// since the build; a NaN displacement is ignored too: a pair with a NaN coordinate repels
+/// neither here nor in the reference.
+#[derive(Clone, Copy)]
+pub(crate) struct Scan<L> {
+    lo_x: L,
+    hi_x: L,
+    lo_y: L,
+    hi_y: L,
+    worst: L,
+}
+
+impl<L: Lane> Scan<L> {
+    /// Nothing scanned yet.
     #[inline(always)]
-    fn moved_too_far<L: Lane>(&self, p: &Particles) -> bool {
-        // Lanes past a section's end are padding, unchanged since the build. A NaN coordinate
-        // is ignored: a pair with it repels neither here nor in the reference.
-        let mut worst = L::splat(0.0);
-        for range in p.sections() {
-            let mut i = range.start;
-            while i < range.end {
-                let dx = L::load(&p.px, i) - L::load(&self.built_x, i);
-                let dy = L::load(&p.py, i) - L::load(&self.built_y, i);
-                worst = (dx * dx + dy * dy).max_into(worst);
-                i += 4;
-            }
+    pub fn new() -> Self {
+        let inf = L::splat(f64::INFINITY);
+        Scan {
+            lo_x: inf,
+            hi_x: -inf,
+            lo_y: inf,
+            hi_y: -inf,
+            worst: L::splat(0.0),
         }
-        worst.max_lane() > self.params.moved
+    }
+
+    /// Adds four slots at `(x, y)`, with `[built x, built y, validity]` from
+    /// [`SweepRepulsion::scan_views`].
+    #[inline(always)]
+    pub fn add(&mut self, x: L, y: L, b: [&[f64; 4]; 3]) {
+        let (dx, dy) = (x - L::get(b[0]), y - L::get(b[1]));
+        self.worst = (dx * dx + dy * dy).max_into(self.worst);
+        let (m, nan) = (L::get(b[2]).nonzero(), L::splat(f64::NAN));
+        let (x, y) = (x.select(m, nan), y.select(m, nan));
+        self.lo_x = x.min_into(self.lo_x);
+        self.hi_x = x.max_into(self.hi_x);
+        self.lo_y = y.min_into(self.lo_y);
+        self.hi_y = y.max_into(self.hi_y);
+    }
+
+    /// True when the spread along `x` is at least that along `y` (the reference's axis).
+    #[inline(always)]
+    fn along_x(&self) -> bool {
+        self.hi_x.max_lane() - self.lo_x.min_lane() >= self.hi_y.max_lane() - self.lo_y.min_lane()
+    }
+
+    /// Per lane, when every lane is a different arm: whether the spread along `x` is at least
+    /// that along `y`, and the largest squared displacement since the build.
+    #[inline(always)]
+    pub fn per_lane(&self) -> ([bool; 4], [f64; 4]) {
+        #[inline(always)]
+        fn get<L: Lane>(v: L) -> [f64; 4] {
+            let mut a = [0.0; 4];
+            v.put(&mut a);
+            a
+        }
+        let (lx, hx, ly, hy) = (
+            get(self.lo_x),
+            get(self.hi_x),
+            get(self.lo_y),
+            get(self.hi_y),
+        );
+        (
+            std::array::from_fn(|k| hx[k] - lx[k] >= hy[k] - ly[k]),
+            get(self.worst),
+        )
+    }
+
+    /// The largest squared displacement since the build.
+    #[inline(always)]
+    fn moved(&self) -> f64 {
+        self.worst.max_lane()
     }
 }

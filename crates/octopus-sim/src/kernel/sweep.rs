@@ -2,15 +2,27 @@
 //! its particle arrays: the reference's sort-and-sweep order, a neighbour list, and the pairs
 //! that repel in one evaluation, in the order the reference adds them.
 //!
-//! The reference sorts the particles along the axis of larger spread at every evaluation and
-//! adds each pair closer than `T_r` in the order of that sweep. Here the sort is the same (it is
-//! state: ties keep the previous evaluation's order), but the pairs are found in a neighbour
-//! list: every pair of active particles within `T_r + skin`, rebuilt once some particle has
-//! moved more than half the skin since the last build (the caller checks that, in its own
-//! layout), or when the active particles change. No pair can come within `T_r` unseen. Which
-//! pairs repel does not depend on how they are found (the reference's `1e-12` margins put any
-//! pair with `r² ≤ T_r²(1 + 1e-12)` inside its sweep window), and the few that do are then
-//! ordered as the reference's sweep meets them.
+//! The reference sorts the particles along the axis of larger spread at every evaluation, with
+//! a stable insertion sort that keeps the previous evaluation's order between ties (the order
+//! is state), and adds each pair closer than `T_r` in the order of that sweep. Here:
+//!
+//! - The order is kept lazily. Stable sorts compose: after sorting by keys `K_1`, then `K_2`,
+//!   …, then `K_t`, two particles are in the order of the latest key that tells them apart, or
+//!   in the order they had before `K_1` when none does. So an evaluation only records its key
+//!   vector (one copy of the particles' `x` or `y`), and the order is brought up to date from
+//!   the recorded keys when it is needed: when the neighbour list is rebuilt, or when the
+//!   record is full. The relative order of two particles, all that ordering the few pairs that
+//!   repel needs, is read off the record directly. A key vector with a NaN, for which the
+//!   insertion sort is no sort, brings the order up to date and then runs the reference's
+//!   insertion sort itself.
+//! - The pairs are found in a neighbour list: every pair of active particles within `T_r +
+//!   skin`, rebuilt once some particle has moved more than half the skin since the last build
+//!   (the caller checks that, in its own layout), or when the active particles change. No pair
+//!   can come within `T_r` unseen. Which pairs repel does not depend on how they are found (the
+//!   reference's `1e-12` margins put any pair with `r² ≤ T_r²(1 + 1e-12)` inside its sweep
+//!   window).
+//! - Pairs that share no particle add up to the same forces in any order; only when two
+//!   repelling pairs share one are they put in the reference's order.
 
 use crate::forces::Repulsion;
 
@@ -62,15 +74,23 @@ impl SweepParams {
     }
 }
 
+/// Key vectors recorded before the order is brought up to date.
+const RECORD: usize = 16;
+
 /// One arm's sweep order, neighbour list and hits.
 #[derive(Debug, Clone)]
 pub(crate) struct Sweep {
-    /// Ids sorted along the sweep axis, as the reference keeps them between evaluations.
+    /// Ids sorted along the sweep axis, as the reference had them after the last settled
+    /// evaluation.
     order: Vec<usize>,
-    /// The sweep coordinate per sorted position.
+    /// The sweep coordinate per sorted position (of the last settled evaluation).
     key: Vec<f64>,
-    /// Sorted position of each id (kept up to date by the sort).
+    /// Sorted position of each id.
     rank: Vec<usize>,
+    /// The key vectors (indexed by id) of the evaluations since, oldest first.
+    record: Vec<f64>,
+    /// How many of `record`'s vectors are in use.
+    pending: usize,
     /// Neighbour list: pairs of active ids within `T_r + skin` at the last build.
     pairs: Vec<(usize, usize)>,
     fresh: bool,
@@ -90,6 +110,8 @@ impl Sweep {
             order: ids.to_vec(),
             key: vec![0.0; n],
             rank,
+            record: vec![0.0; RECORD * len],
+            pending: 0,
             pairs: Vec::with_capacity(16 * n),
             fresh: false,
             hits: Vec::with_capacity(16 * n),
@@ -98,14 +120,17 @@ impl Sweep {
 
     /// The same sweep with every id `i` renamed `map(i)` (below `len`); the order is kept.
     pub fn renamed(&self, len: usize, map: impl Fn(usize) -> usize) -> Self {
-        let order: Vec<usize> = self.order.iter().map(|&i| map(i)).collect();
+        let mut settled = self.clone();
+        settled.settle();
+        let order: Vec<usize> = settled.order.iter().map(|&i| map(i)).collect();
         let mut s = Sweep::new(&order, len);
-        s.key.copy_from_slice(&self.key);
+        s.key.copy_from_slice(&settled.key);
         s
     }
 
-    /// The ids in their current sweep order.
-    pub fn order(&self) -> &[usize] {
+    /// The ids in the sweep order of the last evaluation.
+    pub fn order(&mut self) -> &[usize] {
+        self.settle();
         &self.order
     }
 
@@ -119,22 +144,83 @@ impl Sweep {
         !self.fresh
     }
 
-    /// The reference's stable insertion sort by `x` or `y` (usually nothing moves).
+    /// This evaluation's sort: `keys[i]` is the coordinate of id `i` along the sweep axis.
     #[inline(always)]
-    pub fn sort(&mut self, along_x: bool, pts: &impl Points) {
-        let n = self.order.len();
-        let (order, key) = (&mut self.order[..n], &mut self.key[..n]);
-        if along_x {
-            for (k, &i) in key.iter_mut().zip(order.iter()) {
-                *k = pts.x(i);
-            }
-        } else {
-            for (k, &i) in key.iter_mut().zip(order.iter()) {
-                *k = pts.y(i);
+    pub fn sort(&mut self, keys: &[f64]) {
+        let len = self.rank.len();
+        let keys = &keys[..len];
+        // NOTE: a fold rather than `any`, so that the comparisons go four at a time.
+        let nan = keys.iter().fold(false, |u, k| u | k.is_nan());
+        if nan {
+            self.settle();
+            self.insertion_sort(keys);
+            return;
+        }
+        if self.pending == RECORD {
+            self.settle();
+        }
+        let at = self.pending * len;
+        self.record[at..at + len].copy_from_slice(keys);
+        self.pending += 1;
+    }
+
+    /// Brings the order up to date with the recorded key vectors: one stable insertion sort by
+    /// all of them, the latest deciding first.
+    #[cold]
+    fn settle(&mut self) {
+        if self.pending == 0 {
+            return;
+        }
+        let (n, len) = (self.order.len(), self.rank.len());
+        let last = &self.record[(self.pending - 1) * len..self.pending * len];
+        for (k, &i) in self.key.iter_mut().zip(&self.order) {
+            *k = last[i];
+        }
+        // `b` (at sorted position `t`, key `kb`) goes before `a` (key `ka`): the latest key
+        // decides unless it ties.
+        let ahead = |sw: &Self, kb: f64, ka: f64, b: usize, a: usize| {
+            kb < ka || (!(ka < kb) && sw.before(b, a))
+        };
+        for s in 1..n {
+            let (cur, k) = (self.order[s], self.key[s]);
+            if ahead(self, k, self.key[s - 1], cur, self.order[s - 1]) {
+                let mut t = s;
+                while t > 0 && ahead(self, k, self.key[t - 1], cur, self.order[t - 1]) {
+                    self.order[t] = self.order[t - 1];
+                    self.key[t] = self.key[t - 1];
+                    self.rank[self.order[t]] = t;
+                    t -= 1;
+                }
+                self.order[t] = cur;
+                self.key[t] = k;
+                self.rank[cur] = t;
             }
         }
-        if !key.windows(2).any(|w| w[0] > w[1]) {
-            return;
+        self.pending = 0;
+    }
+
+    /// True when id `a` comes before id `b` in the current evaluation's order.
+    #[inline]
+    fn before(&self, a: usize, b: usize) -> bool {
+        let len = self.rank.len();
+        for t in (0..self.pending).rev() {
+            let k = &self.record[t * len..(t + 1) * len];
+            if k[b] > k[a] {
+                return true;
+            }
+            if k[a] > k[b] {
+                return false;
+            }
+        }
+        self.rank[a] < self.rank[b]
+    }
+
+    /// The reference's stable insertion sort by `keys` (indexed by id), on a settled order.
+    fn insertion_sort(&mut self, keys: &[f64]) {
+        let n = self.order.len();
+        let (order, key) = (&mut self.order[..n], &mut self.key[..n]);
+        for (k, &i) in key.iter_mut().zip(order.iter()) {
+            *k = keys[i];
         }
         let rank = &mut self.rank;
         for s in 1..n {
@@ -157,6 +243,7 @@ impl Sweep {
     /// order (after [`sort`](Self::sort) in this evaluation).
     #[cold]
     pub fn rebuild(&mut self, c: &SweepParams, pts: &impl Points, active: impl Fn(usize) -> bool) {
+        self.settle();
         let (order, key) = (&self.order, &self.key);
         let n = order.len();
         let reach = c.list_cut.sqrt() * (1.0 + 1e-6);
@@ -182,7 +269,7 @@ impl Sweep {
         self.fresh = true;
     }
 
-    /// The pairs that repel now, in the order the reference adds them.
+    /// The pairs that repel now, in an order that adds up to the reference's sums.
     #[inline(always)]
     pub fn hits(&mut self, c: &SweepParams, pts: &impl Points) -> &[Hit] {
         self.hits.clear();
@@ -204,23 +291,56 @@ impl Sweep {
                 });
             }
         }
-        if self.hits.len() > 1 {
-            // The reference adds pair (s, u) of the sweep (s < u) in the order of s, then u.
-            // Which end is which only flips the sign of both the separation and the force,
-            // exactly.
-            let rank = &self.rank;
-            for h in &mut self.hits {
-                if rank[h.a] > rank[h.b] {
-                    *h = Hit {
-                        a: h.b,
-                        b: h.a,
-                        fx: -h.fx,
-                        fy: -h.fy,
-                    };
-                }
-            }
-            self.hits.sort_unstable_by_key(|h| (rank[h.a], rank[h.b]));
+        if self.hits.len() > 1 && self.shared() {
+            self.order_hits();
         }
         &self.hits
+    }
+
+    /// True when two hits share a particle.
+    fn shared(&self) -> bool {
+        let h = &self.hits;
+        (1..h.len()).any(|j| {
+            h[..j]
+                .iter()
+                .any(|e| e.a == h[j].a || e.a == h[j].b || e.b == h[j].a || e.b == h[j].b)
+        })
+    }
+
+    /// Puts the hits in the reference's order: pair (s, u) of the sweep (s < u) in the order
+    /// of s, then u.
+    #[cold]
+    fn order_hits(&mut self) {
+        let mut hits = std::mem::take(&mut self.hits);
+        // Which end is which only flips the sign of both the separation and the force,
+        // exactly.
+        for h in &mut hits {
+            if self.before(h.b, h.a) {
+                *h = Hit {
+                    a: h.b,
+                    b: h.a,
+                    fx: -h.fx,
+                    fy: -h.fy,
+                };
+            }
+        }
+        // An insertion sort: a handful of hits, and no allocation.
+        for s in 1..hits.len() {
+            let mut t = s;
+            while t > 0 && self.hit_before(&hits[t], &hits[t - 1]) {
+                hits.swap(t, t - 1);
+                t -= 1;
+            }
+        }
+        self.hits = hits;
+    }
+
+    /// True when hit `x` comes before hit `y` (both with `a` before `b`).
+    fn hit_before(&self, x: &Hit, y: &Hit) -> bool {
+        if x.a != y.a {
+            self.before(x.a, y.a)
+        } else {
+            self.before(x.b, y.b)
+        }
     }
 }

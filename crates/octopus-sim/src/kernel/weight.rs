@@ -1,7 +1,7 @@
 //! Gravity and buoyancy over the particle arrays (see [`crate::forces::gravity`] and
 //! [`crate::forces::buoyancy`]).
 
-use super::lanes::Lane;
+use super::lanes::{quads, quads_mut, Lane};
 use super::Particles;
 use crate::forces::{Buoyancy, NetWeight};
 
@@ -9,13 +9,13 @@ use crate::forces::{Buoyancy, NetWeight};
 #[derive(Debug, Clone)]
 pub(crate) struct Weight {
     /// `−g m` per particle.
-    down: Vec<f64>,
+    pub down: Vec<f64>,
     /// `g m` per particle.
-    up: Vec<f64>,
-    surface: f64,
+    pub up: Vec<f64>,
+    pub surface: f64,
     /// Both terms in turn on submerged particles (the legacy arithmetic), or the net weight of
     /// particles at or above the surface only.
-    separate: bool,
+    pub separate: bool,
 }
 
 impl Weight {
@@ -23,7 +23,8 @@ impl Weight {
     pub fn net(t: &NetWeight, mass: &[f64]) -> Self {
         Weight {
             down: mass.iter().map(|m| (-t.g) * m).collect(),
-            up: Vec::new(),
+            // Unused; the same length as `down` so that both are viewed alike.
+            up: vec![0.0; mass.len()],
             surface: t.surface,
             separate: false,
         }
@@ -45,19 +46,21 @@ impl Weight {
         let sf = L::splat(self.surface);
         let l = p.stride;
         // Arm nodes are always active; padding lanes take part harmlessly.
+        let n = (p.c + 1).div_ceil(4);
         for side in [0, l] {
-            let mut j = side;
-            while j <= side + p.c {
-                let (fy, y, down) = (L::load(&p.fy, j), L::load(&p.py, j), L::load(&self.down, j));
-                let wet = sf.gt(y);
+            let fy = quads_mut(&mut p.fy[side..], n);
+            let (y, down) = (quads(&p.py[side..], n), quads(&self.down[side..], n));
+            let up = quads(&self.up[side..], n);
+            for q in 0..n {
+                let (f, down) = (L::get(&fy[q]), L::get(&down[q]));
+                let wet = sf.gt(L::get(&y[q]));
                 let f = if self.separate {
-                    let g = fy + down;
-                    (g + L::load(&self.up, j)).select(wet, g)
+                    let g = f + down;
+                    (g + L::get(&up[q])).select(wet, g)
                 } else {
-                    fy.select(wet, fy + down)
+                    f.select(wet, f + down)
                 };
-                f.store(&mut p.fy, j);
-                j += 4;
+                f.put(&mut fy[q]);
             }
         }
         for i in p.food_range() {
