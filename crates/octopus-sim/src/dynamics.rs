@@ -11,7 +11,7 @@
 
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
-use crate::integrators::{Integrator, OdeSystem};
+use crate::integrators::{ActionProgress, Integrator, OdeSystem};
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
@@ -252,19 +252,21 @@ impl Dynamics {
         self.kernel.as_ref().map(ArmKernel::arrays_len)
     }
 
-    /// Advances `y` over one action with `stepper`, with the current activations. With
+    /// Advances `y` through at most `budget` more integrator steps of the action `(h, steps)`
+    /// with `stepper`, with the current activations (see [`Integrator::advance_slice`]). With
     /// `arrays` (a buffer of [`arrays_len`](Dynamics::arrays_len), for a stepper built for
     /// that length) the integrator works on the kernels' own layout, copied in and out once
-    /// per action; it must then update entries one by one (RK4, symplectic Euler), so that
+    /// per slice; it must then update entries one by one (RK4, symplectic Euler), so that
     /// the result is the same bits as in the observation's layout.
-    pub(crate) fn advance<I: Integrator>(
+    pub(crate) fn advance_slice<I: Integrator>(
         &mut self,
         stepper: &mut I,
         y: &mut [f64],
         arrays: Option<&mut [f64]>,
-        h: f64,
-        steps: u32,
-    ) {
+        (h, steps): (f64, u32),
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
         match (&mut self.kernel, arrays) {
             (Some(kernel), Some(z)) => {
                 kernel.to_arrays(y, z);
@@ -274,10 +276,11 @@ impl Dynamics {
                     base: &self.base,
                     active: &self.bodies.active,
                 };
-                stepper.advance(&mut sys, z, h, steps);
+                let done = stepper.advance_slice(&mut sys, z, h, steps, progress, budget);
                 sys.kernel.from_arrays(z, y);
+                done
             }
-            _ => stepper.advance(self, y, h, steps),
+            _ => stepper.advance_slice(self, y, h, steps, progress, budget),
         }
     }
 

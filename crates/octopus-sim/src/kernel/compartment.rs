@@ -69,7 +69,7 @@ pub(crate) struct Corners<L> {
 
 /// Muscle coefficients per class (`[dorsal, transversal, ventral]`), the activations, and the
 /// desired area.
-#[derive(Clone, Copy)]
+#[derive(Debug, Clone, Copy)]
 pub(crate) struct Coeff<L> {
     pub rest: [L; 3],
     /// `1 / rest`, used when [`Terms::exact`].
