@@ -67,9 +67,14 @@ impl EnvCost {
         let particles = layout.particles();
         let spec = scene.integrator;
         let (stage_vectors, dense_matrices) = integrator_buffers(spec.method);
+        let arrays = matches!(
+            spec.method,
+            IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler
+        );
         let clone_bytes = BASE_BYTES
             + n * (CLONE_BYTES_PER_ELEMENT + 8 * stage_vectors)
-            + dense_matrices * 8 * n * n;
+            + dense_matrices * 8 * n * n
+            + crate::kernel::extra_heap_bytes(layout, stage_vectors, arrays);
         let fresh_bytes = clone_bytes + FRESH_BASE_BYTES + n * FRESH_BYTES_PER_ELEMENT;
         let evaluation = EVALUATION_NS + EVALUATION_NS_PER_PARTICLE * particles as f64;
         let nf = n as f64;

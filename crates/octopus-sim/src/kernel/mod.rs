@@ -63,11 +63,7 @@ pub(crate) struct Particles {
 
 impl Particles {
     fn new(c: usize, food: usize) -> Self {
-        // Chunks of four read up to index c + 4 of a section (nodes j..j+4 for j <= c, and
-        // compartments i+1..i+5 for i < c).
-        let stride = 4 * (c + 1).div_ceil(4) + 4;
-        // The food section is padded too, for whole chunks of four.
-        let n = 2 * stride + 4 * food.div_ceil(4);
+        let (stride, n) = Self::lengths(c, food);
         let z = vec![0.0; n];
         Particles {
             px: z.clone(),
@@ -80,6 +76,15 @@ impl Particles {
             stride,
             food,
         }
+    }
+
+    /// The section length and the array length for `c` compartments and `food` pieces.
+    pub fn lengths(c: usize, food: usize) -> (usize, usize) {
+        // Chunks of four read up to index c + 4 of a section (nodes j..j+4 for j <= c, and
+        // compartments i+1..i+5 for i < c).
+        let stride = 4 * (c + 1).div_ceil(4) + 4;
+        // The food section is padded too, for whole chunks of four.
+        (stride, 2 * stride + 4 * food.div_ceil(4))
     }
 
     /// Array index of reference particle `i` (`[U_0..U_C, L_0..L_C, food..]`).
@@ -445,6 +450,24 @@ fn write<L: Lane>(d: &mut [f64], from: [&[f64]; 5]) {
         let i = first + k;
         q.copy_from_slice(&[vx[i], vy[i], fx[i] * im[i], fy[i] * im[i]]);
     }
+}
+
+/// Heap bytes an env of `layout` integrated with `stage_vectors` state-length buffers holds for
+/// the compiled kernels beyond what integrating in the observation's layout holds (for the cost
+/// model): the repulsion's sort record, two per-slot masks, and, when `arrays` (RK4, symplectic
+/// Euler), the state in the kernels' layout with the stages at that length.
+pub(crate) fn extra_heap_bytes(layout: Layout, stage_vectors: u64, arrays: bool) -> u64 {
+    let (_, len) = Particles::lengths(layout.compartments, layout.food);
+    let len = len as u64;
+    let record = 8 * sweep::RECORD as u64 * len;
+    let masks = 8 * 2 * len;
+    let (state, observed) = (2 + 4 * len, layout.state_len() as u64);
+    let extra = if arrays {
+        8 * state + 8 * stage_vectors * state.saturating_sub(observed)
+    } else {
+        0
+    };
+    record + masks + extra
 }
 
 /// True when the processor supports AVX2.

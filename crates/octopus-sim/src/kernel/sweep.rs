@@ -75,7 +75,7 @@ impl SweepParams {
 }
 
 /// Key vectors recorded before the order is brought up to date.
-const RECORD: usize = 16;
+pub(crate) const RECORD: usize = 8;
 
 /// One arm's sweep order, neighbour list and hits.
 #[derive(Debug, Clone)]
