@@ -246,6 +246,11 @@ impl Dynamics {
         }
     }
 
+    /// The compiled kernels, if any.
+    pub(crate) fn kernel(&self) -> Option<&ArmKernel> {
+        self.kernel.as_ref()
+    }
+
     /// Length of the state in the compiled kernels' own layout, when they are compiled (see
     /// [`advance`](Dynamics::advance)).
     pub(crate) fn arrays_len(&self) -> Option<usize> {

@@ -122,3 +122,39 @@ pub enum EnvError {
         reason: String,
     },
 }
+
+/// Why an [`EnvBatch`](crate::EnvBatch) call was refused. Every environment is unchanged after
+/// any of these.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum BatchError {
+    /// The flat action buffer is not one action per environment.
+    #[error(
+        "the batch's actions have {got} values, expected {expected} (one action per environment)"
+    )]
+    ActionLength {
+        /// Values given.
+        got: usize,
+        /// Environments times the action length.
+        expected: usize,
+    },
+    /// An environment index past the batch's end.
+    #[error("environment {index} does not exist (the batch has {len})")]
+    NoSuchEnv {
+        /// The index given.
+        index: usize,
+        /// Environments in the batch.
+        len: usize,
+    },
+    /// One environment refused (its action, options or state); none changed.
+    #[error("environment {index}: {source}")]
+    Env {
+        /// The environment.
+        index: usize,
+        /// Its refusal.
+        source: EnvError,
+    },
+    /// A step of the batch (or chunk) is under way: continue or abandon it first.
+    #[error("a step is under way: continue or abandon it first")]
+    StepUnderWay,
+}

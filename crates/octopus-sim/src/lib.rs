@@ -19,6 +19,8 @@
 //!   symplectic Euler and the Rosenbrock method ROS2.
 //! - [`task`]: food and target task trackers.
 //! - [`env`](mod@env): the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
+//! - [`batch`]: [`EnvBatch`], many environments of one scene stepped together, four at a time
+//!   as SIMD lanes, each bit for bit what an [`Env`] gives.
 //! - [`cost`]: what an env of a scene will cost (heap bytes, compute per action), known
 //!   before it is built.
 //!
@@ -37,6 +39,7 @@
 // same branch as in the reference terms (and as in the 2006 program).
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod batch;
 pub mod bodies;
 pub mod constants;
 pub mod cost;
@@ -55,13 +58,14 @@ pub mod task;
 /// produced them.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
+pub use batch::{BatchChunk, ChunksMut, EnvBatch};
 pub use constants::Constants;
 pub use cost::EnvCost;
 pub use env::{
     BoxSpace, EndReason, Env, EnvSpec, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo,
     StepOutcome,
 };
-pub use error::{EnvError, SceneError};
+pub use error::{BatchError, EnvError, SceneError};
 pub use laws::{BaseLaw, FrictionLaw, LawOverrides, Laws, MuscleLaw, PressureLaw, Variant};
 pub use scene::{ArmGenerator, Scene, BUILTIN_SCENES, DEFAULT_SCENE};
 pub use task::TaskState;

@@ -1,5 +1,6 @@
 //! The environment: a scene brought to life with Gymnasium's reset / step shape.
 
+mod episode;
 mod spaces;
 mod state;
 mod types;
@@ -7,15 +8,12 @@ mod types;
 pub use spaces::{BoxSpace, EnvSpec};
 pub use types::*;
 
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+pub(crate) use episode::{Episode, Model};
 
 use crate::dynamics::Dynamics;
 use crate::error::{EnvError, SceneError};
 use crate::integrators::{ActionProgress, Stepper};
-use crate::math::{v2, Vec2};
-use crate::scene::{IntegratorKind, OffsetBox, Scene, TaskSpec};
-use crate::task::{quad_contains, FoodTracker, TargetTracker, Tracker};
+use crate::scene::{IntegratorKind, Scene};
 use std::sync::Arc;
 
 /// An octopus arm environment built from one scene.
@@ -50,12 +48,7 @@ pub struct Env {
     pending: Option<ActionProgress>,
     /// The scene's initial state, before any per-reset randomisation.
     initial: Vec<f64>,
-    tracker: Tracker,
-    status: EpisodeStatus,
-    elapsed: u64,
-    seed: u64,
-    episode: u64,
-    has_reset: bool,
+    episode: Episode,
 }
 
 impl Env {
@@ -65,38 +58,8 @@ impl Env {
         scene.validate()?;
         let dynamics = Dynamics::new(&scene);
         let layout = dynamics.layout;
-        let mut initial = vec![0.0; layout.state_len()];
-        initial[0] = dynamics.base.theta0;
-        let pairs = &scene.arm.pairs;
-        let c = layout.compartments;
-        for (j, pair) in pairs.iter().enumerate().skip(1) {
-            put(
-                &mut initial,
-                2 + 4 * (j - 1),
-                pair.upper.position,
-                pair.upper.velocity,
-            );
-            put(
-                &mut initial,
-                2 + 4 * (c + j - 1),
-                pair.lower.position,
-                pair.lower.velocity,
-            );
-        }
-        let tracker = match &scene.task {
-            TaskSpec::Food(f) => {
-                for (k, food) in f.food.iter().enumerate() {
-                    put(
-                        &mut initial,
-                        layout.food_offset(k),
-                        food.position,
-                        food.velocity,
-                    );
-                }
-                Tracker::Food(FoodTracker::new(f))
-            }
-            TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
-        };
+        let initial = Episode::initial_state(&scene, layout, dynamics.base.theta0);
+        let episode = Episode::new(&scene);
         let spec = Arc::new(EnvSpec::new(&scene, &layout));
         // NOTE: methods that update the state entry by entry integrate in the kernels' own
         // layout (the same bits, fewer copies per evaluation); the others in the observation's.
@@ -114,14 +77,9 @@ impl Env {
             activation_prev: dynamics.activation.clone(),
             pending: None,
             initial,
-            tracker,
+            episode,
             dynamics,
             scene: Arc::new(scene),
-            status: EpisodeStatus::NotStarted,
-            elapsed: 0,
-            seed: 0,
-            episode: 0,
-            has_reset: false,
         })
     }
 
@@ -143,7 +101,7 @@ impl Env {
 
     /// Where the env is in its episode.
     pub fn status(&self) -> EpisodeStatus {
-        self.status
+        self.episode.status
     }
 
     /// The model (particles, force terms), for diagnostics and benchmarks.
@@ -166,131 +124,50 @@ impl Env {
         seed: Option<u64>,
         options: &ResetOptions,
     ) -> Result<ResetInfo, EnvError> {
-        self.check_options(options)?;
-        self.pending = None;
-        match seed {
-            Some(s) => {
-                self.seed = s;
-                self.episode = 0;
-            }
-            None if self.has_reset => self.episode += 1,
-            None => {}
-        }
-        self.has_reset = true;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(self.episode);
-        let rand = self.scene.randomize;
-        let drawn_angle = rand.base_angle.map(|[lo, hi]| uniform(&mut rng, lo, hi));
-        let angle = options.base_angle.or(drawn_angle).unwrap_or(0.0);
-
-        self.y.copy_from_slice(&self.initial);
-        self.rotate_arm(angle);
-        let layout = self.dynamics.layout;
-        match &mut self.tracker {
-            Tracker::Food(t) => {
-                let TaskSpec::Food(task) = &self.scene.task else {
-                    unreachable!("tracker follows the task")
-                };
-                for (k, food) in task.food.iter().enumerate() {
-                    let drawn = offset(&mut rng, rand.food_offset, food.position);
-                    let p = options.food_positions.as_ref().map_or(drawn, |ps| ps[k]);
-                    let o = layout.food_offset(k);
-                    self.y[o] = p[0];
-                    self.y[o + 1] = p[1];
-                }
-                t.reset();
-            }
-            Tracker::Target(t) => {
-                let drawn: Vec<[f64; 2]> = t
-                    .nominal
-                    .iter()
-                    .map(|p| offset(&mut rng, rand.target_offset, *p))
-                    .collect();
-                let positions = options.target_positions.as_ref().unwrap_or(&drawn);
-                t.reset(positions);
-            }
-        }
-        self.dynamics.bodies.active.fill(true);
-        self.dynamics.activation.fill(0.0);
-        self.elapsed = 0;
-        self.status = EpisodeStatus::Running;
-        Ok(ResetInfo {
-            seed: self.seed,
-            episode: self.episode,
-        })
-    }
-
-    fn check_options(&self, o: &ResetOptions) -> Result<(), EnvError> {
-        let bad = |field: &str, reason: String| EnvError::InvalidOptions {
-            field: field.to_string(),
-            reason,
+        let model = Model {
+            scene: &self.scene,
+            layout: self.dynamics.layout,
+            base: &self.dynamics.base,
+            initial: &self.initial,
         };
-        if let Some(a) = o.base_angle {
-            if !a.is_finite() {
-                return Err(bad("base_angle", format!("{a} is not a finite number")));
-            }
-        }
-        let lists = [
-            ("food_positions", &o.food_positions, self.scene.food_count()),
-            (
-                "target_positions",
-                &o.target_positions,
-                self.scene.target_count(),
-            ),
-        ];
-        for (field, list, expected) in lists {
-            if let Some(ps) = list {
-                if ps.len() != expected {
-                    return Err(bad(
-                        field,
-                        format!("has {} positions, expected {expected}", ps.len()),
-                    ));
-                }
-                if let Some(i) = ps
-                    .iter()
-                    .position(|p| !p[0].is_finite() || !p[1].is_finite())
-                {
-                    return Err(bad(field, format!("position {i} is not finite")));
-                }
-            }
-        }
-        Ok(())
+        let info = self.episode.reset(
+            &model,
+            seed,
+            options,
+            &mut self.y,
+            &mut self.dynamics.bodies.active,
+            &mut self.dynamics.activation,
+        )?;
+        self.pending = None;
+        Ok(info)
     }
 
-    /// Turns the arm (not the food) rigidly by `angle` about the base centre.
-    fn rotate_arm(&mut self, angle: f64) {
-        if angle == 0.0 {
-            return;
+    /// Checks what [`begin_step`](Env::begin_step) checks, changing nothing.
+    pub(crate) fn check_step(&self, action: &[f64]) -> Result<(), EnvError> {
+        if self.pending.is_some() {
+            return Err(EnvError::StepUnderWay);
         }
-        let (s, c) = angle.sin_cos();
-        let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
-        let center = self.dynamics.base.center;
-        self.y[0] += angle;
-        for slot in 0..2 * self.dynamics.layout.compartments {
-            let o = 2 + 4 * slot;
-            let p = center + rot(Vec2::new(self.y[o], self.y[o + 1]) - center);
-            let v = rot(Vec2::new(self.y[o + 2], self.y[o + 3]));
-            self.y[o..o + 4].copy_from_slice(&[p.x, p.y, v.x, v.y]);
-        }
+        self.episode.check_step(&self.model(), action)
     }
 
-    fn check_action(&self, action: &[f64]) -> Result<(), EnvError> {
-        let expected = self.dynamics.activation.len();
-        if action.len() != expected {
-            return Err(EnvError::ActionLength {
-                got: action.len(),
-                expected,
-            });
+    /// The shared scene and spec.
+    pub(crate) fn shared(&self) -> (Arc<Scene>, Arc<EnvSpec>) {
+        (self.scene.clone(), self.spec.clone())
+    }
+
+    /// The scene's initial state.
+    pub(crate) fn initial(&self) -> &[f64] {
+        &self.initial
+    }
+
+    /// What the episode logic reads of the model.
+    fn model(&self) -> Model<'_> {
+        Model {
+            scene: &self.scene,
+            layout: self.dynamics.layout,
+            base: &self.dynamics.base,
+            initial: &self.initial,
         }
-        for (index, &value) in action.iter().enumerate() {
-            if !value.is_finite() {
-                return Err(EnvError::ActionNotFinite { index, value });
-            }
-            if !(0.0..=1.0).contains(&value) {
-                return Err(EnvError::ActionOutOfRange { index, value });
-            }
-        }
-        Ok(())
     }
 
     /// Applies one action (`[dorsal, transversal, ventral]` per compartment, base to tip, each
@@ -316,12 +193,7 @@ impl Env {
         if self.pending.is_some() {
             return Err(EnvError::StepUnderWay);
         }
-        match self.status {
-            EpisodeStatus::NotStarted => return Err(EnvError::NoEpisode),
-            EpisodeStatus::Over => return Err(EnvError::EpisodeOver),
-            EpisodeStatus::Running => {}
-        }
-        self.check_action(action)?;
+        self.episode.check_step(&self.model(), action)?;
         self.activation_prev
             .copy_from_slice(&self.dynamics.activation);
         self.dynamics.activation.copy_from_slice(action);
@@ -373,7 +245,7 @@ impl Env {
         self.dynamics
             .activation
             .copy_from_slice(&self.activation_prev);
-        self.status = EpisodeStatus::Over;
+        self.episode.status = EpisodeStatus::Over;
         true
     }
 
@@ -382,124 +254,37 @@ impl Env {
     /// [`Env::reset`]. Does nothing before the first reset.
     pub fn end_episode(&mut self) {
         self.abandon_step();
-        if self.status == EpisodeStatus::Running {
-            self.status = EpisodeStatus::Over;
+        if self.episode.status == EpisodeStatus::Running {
+            self.episode.status = EpisodeStatus::Over;
         }
     }
 
     /// The end of a step: divergence, the task, the time limit.
     fn finish_step(&mut self) -> StepOutcome {
-        self.elapsed += 1;
         let mut info = StepInfo {
-            elapsed_steps: self.elapsed,
+            elapsed_steps: 0,
             eaten: Vec::new(),
             targets_hit: Vec::new(),
             reason: None,
         };
-        let step_reward = self.scene.task.step_reward();
-        if self.diverged() {
-            // NOTE: the last good state stays the observation, so no NaN ever leaves the env.
-            self.y.copy_from_slice(&self.y_prev);
-            self.status = EpisodeStatus::Over;
-            info.reason = Some(EndReason::Diverged);
-            return StepOutcome {
-                reward: step_reward,
-                terminated: true,
-                truncated: false,
-                info,
-            };
-        }
-        let (achieved, done) = self.check_task(&mut info);
-        let terminated = done;
-        let truncated = !terminated && self.elapsed >= self.scene.task.time_limit();
-        if terminated || truncated {
-            self.status = EpisodeStatus::Over;
-            info.reason = Some(match (&self.tracker, terminated) {
-                (Tracker::Food(_), true) => EndReason::AllFoodEaten,
-                (Tracker::Target(_), true) => EndReason::ObjectiveAccomplished,
-                (_, false) => EndReason::TimeLimit,
-            });
-        }
+        let model = Model {
+            scene: &self.scene,
+            layout: self.dynamics.layout,
+            base: &self.dynamics.base,
+            initial: &self.initial,
+        };
+        let (reward, terminated, truncated) = self.episode.finish_step(
+            &model,
+            &mut self.y,
+            &self.y_prev,
+            &mut self.dynamics.bodies.active,
+            &mut info,
+        );
         StepOutcome {
-            reward: achieved.unwrap_or(step_reward),
+            reward,
             terminated,
             truncated,
             info,
         }
-    }
-
-    fn diverged(&self) -> bool {
-        let bound = self.scene.divergence_bound;
-        self.y.iter().any(|x| !x.is_finite() || x.abs() > bound)
-    }
-
-    /// Checks the task on the current state: the reward achieved (if any) and whether the task
-    /// is complete.
-    fn check_task(&mut self, info: &mut StepInfo) -> (Option<f64>, bool) {
-        let layout = self.dynamics.layout;
-        match &mut self.tracker {
-            Tracker::Food(t) => {
-                let y = &self.y;
-                let reward = t.check(
-                    |k| {
-                        let o = layout.food_offset(k);
-                        [y[o], y[o + 1]]
-                    },
-                    &mut info.eaten,
-                );
-                for &k in &info.eaten {
-                    self.dynamics.bodies.active[layout.food(k)] = false;
-                }
-                (reward, t.all_eaten())
-            }
-            Tracker::Target(t) => {
-                self.dynamics.load(&self.y);
-                let pos = &self.dynamics.bodies.pos;
-                let round = self.scene.resolved_laws().f32_hit_test;
-                let inside = |p: [f64; 2]| {
-                    (1..=layout.compartments).any(|j| {
-                        let q = [
-                            layout.upper(j - 1),
-                            layout.upper(j),
-                            layout.lower(j),
-                            layout.lower(j - 1),
-                        ]
-                        .map(|i| {
-                            let v = pos[i];
-                            if round {
-                                [v.x as f32 as f64, v.y as f32 as f64]
-                            } else {
-                                [v.x, v.y]
-                            }
-                        });
-                        quad_contains(q, p)
-                    })
-                };
-                let hit = t.check(&inside);
-                let reward = hit.map(|i| {
-                    info.targets_hit.push(i);
-                    t.rewards[i]
-                });
-                (reward, t.done())
-            }
-        }
-    }
-}
-
-fn put(y: &mut [f64], o: usize, p: [f64; 2], v: [f64; 2]) {
-    y[o..o + 4].copy_from_slice(&[p[0], p[1], v[0], v[1]]);
-}
-
-fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
-    lo + (hi - lo) * rng.gen::<f64>()
-}
-
-fn offset(rng: &mut ChaCha8Rng, b: Option<OffsetBox>, p: [f64; 2]) -> [f64; 2] {
-    match b {
-        Some(b) => {
-            let d = v2([uniform(rng, b.x[0], b.x[1]), uniform(rng, b.y[0], b.y[1])]);
-            [p[0] + d.x, p[1] + d.y]
-        }
-        None => p,
     }
 }

@@ -52,8 +52,6 @@ pub(crate) trait Lane:
     /// `[prev₃, cur₀, cur₁, cur₂]`: the lanes moved up by one, the last lane of `prev` in
     /// front.
     fn shift_in(prev: Self, cur: Self) -> Self;
-    /// `([a₀, b₀, a₁, b₁], [a₂, b₂, a₃, b₃])`: two arrays interleaved.
-    fn interleave(a: Self, b: Self) -> [Self; 2];
     /// The 4 × 4 transpose: lane `k` of output `i` is lane `i` of input `k` (four state slots
     /// `(x, y, vx, vy)` to four lanes of each component, and back).
     fn transpose(a: [Self; 4]) -> [Self; 4];
@@ -190,12 +188,6 @@ impl Lane for V4 {
     #[inline(always)]
     fn shift_in(prev: Self, cur: Self) -> Self {
         V4([prev.0[3], cur.0[0], cur.0[1], cur.0[2]])
-    }
-
-    #[inline(always)]
-    fn interleave(a: Self, b: Self) -> [Self; 2] {
-        let (a, b) = (a.0, b.0);
-        [V4([a[0], b[0], a[1], b[1]]), V4([a[2], b[2], a[3], b[3]])]
     }
 
     #[inline(always)]
@@ -358,17 +350,6 @@ mod avx {
         }
 
         #[inline(always)]
-        fn interleave(a: Self, b: Self) -> [Self; 2] {
-            unsafe {
-                let (lo, hi) = (_mm256_unpacklo_pd(a.0, b.0), _mm256_unpackhi_pd(a.0, b.0));
-                [
-                    Avx(_mm256_permute2f128_pd::<0x20>(lo, hi)),
-                    Avx(_mm256_permute2f128_pd::<0x31>(lo, hi)),
-                ]
-            }
-        }
-
-        #[inline(always)]
         fn transpose(a: [Self; 4]) -> [Self; 4] {
             unsafe {
                 let [r0, r1, r2, r3] = a.map(|v| v.0);
@@ -471,11 +452,6 @@ mod tests {
         let mut back = [0.0; 4];
         L::transpose(cols)[2].put(&mut back);
         assert_eq!(back, [8.0, 9.0, 10.0, 11.0]);
-        let mut pair = [0.0; 8];
-        let [p0, p1] = L::interleave(a, L::splat(7.0));
-        p0.put((&mut pair[..4]).try_into().unwrap());
-        p1.put((&mut pair[4..]).try_into().unwrap());
-        assert_eq!(pair, [x[0], 7.0, x[1], 7.0, x[2], 7.0, x[3], 7.0]);
         let mut mask = [0.0; 4];
         a.or_zero(L::below(5, 7)).put(&mut mask);
         assert_eq!(mask, [x[0], x[1], 0.0, 0.0]);

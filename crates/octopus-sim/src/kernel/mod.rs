@@ -29,6 +29,7 @@ mod ladder;
 mod lanes;
 mod repulsion;
 mod sweep;
+pub(crate) use sweep::Sweep;
 pub(crate) mod vector;
 mod weight;
 
@@ -100,12 +101,6 @@ impl Particles {
     /// Array indices of the food.
     pub fn food_range(&self) -> std::ops::Range<usize> {
         2 * self.stride..2 * self.stride + self.food
-    }
-
-    /// Array indices of the upper nodes, the lower nodes and the food.
-    pub fn sections(&self) -> [std::ops::Range<usize>; 3] {
-        let s = self.stride;
-        [0..self.c + 1, s..s + self.c + 1, self.food_range()]
     }
 }
 

@@ -128,12 +128,6 @@ impl Sweep {
         s
     }
 
-    /// The ids in the sweep order of the last evaluation.
-    pub fn order(&mut self) -> &[usize] {
-        self.settle();
-        &self.order
-    }
-
     /// Forgets the neighbour list (the active particles changed).
     pub fn invalidate(&mut self) {
         self.fresh = false;

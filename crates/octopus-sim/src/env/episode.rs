@@ -1,0 +1,468 @@
+//! The part of an environment that is not physics: the task tracker, where the episode is,
+//! the seed in force; resetting, checking an action, finishing a step, saving and restoring.
+//!
+//! [`Env`](super::Env) and the environments of a [`crate::EnvBatch`] share it, so an
+//! environment behaves the same whichever way it is stepped.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::{EndReason, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo};
+use crate::bodies::Layout;
+use crate::error::EnvError;
+use crate::forces::Base;
+use crate::math::{v2, Vec2};
+use crate::scene::{OffsetBox, Scene, TaskSpec};
+use crate::task::{quad_contains, FoodTracker, TargetTracker, TaskState, Tracker};
+
+/// What the episode logic reads of an env's model.
+#[derive(Clone, Copy)]
+pub(crate) struct Model<'a> {
+    pub scene: &'a Scene,
+    pub layout: Layout,
+    pub base: &'a Base,
+    /// The scene's initial state, before any per-reset randomisation.
+    pub initial: &'a [f64],
+}
+
+/// One environment's episode.
+#[derive(Debug, Clone)]
+pub(crate) struct Episode {
+    pub tracker: Tracker,
+    pub status: EpisodeStatus,
+    pub elapsed: u64,
+    pub seed: u64,
+    pub episode: u64,
+    pub has_reset: bool,
+}
+
+impl Episode {
+    /// No episode yet.
+    pub fn new(scene: &Scene) -> Self {
+        let tracker = match &scene.task {
+            TaskSpec::Food(f) => Tracker::Food(FoodTracker::new(f)),
+            TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
+        };
+        Episode {
+            tracker,
+            status: EpisodeStatus::NotStarted,
+            elapsed: 0,
+            seed: 0,
+            episode: 0,
+            has_reset: false,
+        }
+    }
+
+    /// The scene's initial state (the observation layout), base angle `theta0`.
+    pub fn initial_state(scene: &Scene, layout: Layout, theta0: f64) -> Vec<f64> {
+        let mut initial = vec![0.0; layout.state_len()];
+        initial[0] = theta0;
+        let c = layout.compartments;
+        for (j, pair) in scene.arm.pairs.iter().enumerate().skip(1) {
+            put(
+                &mut initial,
+                2 + 4 * (j - 1),
+                pair.upper.position,
+                pair.upper.velocity,
+            );
+            put(
+                &mut initial,
+                2 + 4 * (c + j - 1),
+                pair.lower.position,
+                pair.lower.velocity,
+            );
+        }
+        if let TaskSpec::Food(f) = &scene.task {
+            for (k, food) in f.food.iter().enumerate() {
+                put(
+                    &mut initial,
+                    layout.food_offset(k),
+                    food.position,
+                    food.velocity,
+                );
+            }
+        }
+        initial
+    }
+
+    /// Starts an episode (see [`Env::reset`](super::Env::reset)): writes its first state into
+    /// `y`, makes all food `active` and the `activation` zero.
+    pub fn reset(
+        &mut self,
+        m: &Model,
+        seed: Option<u64>,
+        options: &ResetOptions,
+        y: &mut [f64],
+        active: &mut [bool],
+        activation: &mut [f64],
+    ) -> Result<ResetInfo, EnvError> {
+        check_options(m, options)?;
+        match seed {
+            Some(s) => {
+                self.seed = s;
+                self.episode = 0;
+            }
+            None if self.has_reset => self.episode += 1,
+            None => {}
+        }
+        self.has_reset = true;
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        rng.set_stream(self.episode);
+        let rand = m.scene.randomize;
+        let drawn_angle = rand.base_angle.map(|[lo, hi]| uniform(&mut rng, lo, hi));
+        let angle = options.base_angle.or(drawn_angle).unwrap_or(0.0);
+
+        y.copy_from_slice(m.initial);
+        rotate_arm(m, y, angle);
+        let layout = m.layout;
+        match &mut self.tracker {
+            Tracker::Food(t) => {
+                let TaskSpec::Food(task) = &m.scene.task else {
+                    unreachable!("tracker follows the task")
+                };
+                for (k, food) in task.food.iter().enumerate() {
+                    let drawn = offset(&mut rng, rand.food_offset, food.position);
+                    let p = options.food_positions.as_ref().map_or(drawn, |ps| ps[k]);
+                    let o = layout.food_offset(k);
+                    y[o] = p[0];
+                    y[o + 1] = p[1];
+                }
+                t.reset();
+            }
+            Tracker::Target(t) => {
+                let drawn: Vec<[f64; 2]> = t
+                    .nominal
+                    .iter()
+                    .map(|p| offset(&mut rng, rand.target_offset, *p))
+                    .collect();
+                let positions = options.target_positions.as_ref().unwrap_or(&drawn);
+                t.reset(positions);
+            }
+        }
+        active.fill(true);
+        activation.fill(0.0);
+        self.elapsed = 0;
+        self.status = EpisodeStatus::Running;
+        Ok(ResetInfo {
+            seed: self.seed,
+            episode: self.episode,
+        })
+    }
+
+    /// Refuses a step before the first reset or after the episode's end, or with an action
+    /// that is not `3C` values in `[0, 1]`.
+    pub fn check_step(&self, m: &Model, action: &[f64]) -> Result<(), EnvError> {
+        match self.status {
+            EpisodeStatus::NotStarted => return Err(EnvError::NoEpisode),
+            EpisodeStatus::Over => return Err(EnvError::EpisodeOver),
+            EpisodeStatus::Running => {}
+        }
+        let expected = 3 * m.layout.compartments;
+        if action.len() != expected {
+            return Err(EnvError::ActionLength {
+                got: action.len(),
+                expected,
+            });
+        }
+        for (index, &value) in action.iter().enumerate() {
+            if !value.is_finite() {
+                return Err(EnvError::ActionNotFinite { index, value });
+            }
+            if !(0.0..=1.0).contains(&value) {
+                return Err(EnvError::ActionOutOfRange { index, value });
+            }
+        }
+        Ok(())
+    }
+
+    /// The end of a step that took the state from `y_prev` to `y`: divergence (the state goes
+    /// back to `y_prev`), the task (eaten food is no longer `active`), the time limit. Fills
+    /// `info` (whose lists the caller has emptied) and returns the reward and whether the
+    /// episode terminated or was truncated.
+    pub fn finish_step(
+        &mut self,
+        m: &Model,
+        y: &mut [f64],
+        y_prev: &[f64],
+        active: &mut [bool],
+        info: &mut StepInfo,
+    ) -> (f64, bool, bool) {
+        self.elapsed += 1;
+        info.elapsed_steps = self.elapsed;
+        info.reason = None;
+        let step_reward = m.scene.task.step_reward();
+        let bound = m.scene.divergence_bound;
+        if y.iter().any(|x| !x.is_finite() || x.abs() > bound) {
+            // NOTE: the last good state stays the observation, so no NaN ever leaves the env.
+            y.copy_from_slice(y_prev);
+            self.status = EpisodeStatus::Over;
+            info.reason = Some(EndReason::Diverged);
+            return (step_reward, true, false);
+        }
+        let (achieved, done) = self.check_task(m, y, active, info);
+        let terminated = done;
+        let truncated = !terminated && self.elapsed >= m.scene.task.time_limit();
+        if terminated || truncated {
+            self.status = EpisodeStatus::Over;
+            info.reason = Some(match (&self.tracker, terminated) {
+                (Tracker::Food(_), true) => EndReason::AllFoodEaten,
+                (Tracker::Target(_), true) => EndReason::ObjectiveAccomplished,
+                (_, false) => EndReason::TimeLimit,
+            });
+        }
+        (achieved.unwrap_or(step_reward), terminated, truncated)
+    }
+
+    /// Checks the task on the state `y`: the reward achieved (if any) and whether the task is
+    /// complete.
+    fn check_task(
+        &mut self,
+        m: &Model,
+        y: &[f64],
+        active: &mut [bool],
+        info: &mut StepInfo,
+    ) -> (Option<f64>, bool) {
+        let layout = m.layout;
+        match &mut self.tracker {
+            Tracker::Food(t) => {
+                let reward = t.check(
+                    |k| {
+                        let o = layout.food_offset(k);
+                        [y[o], y[o + 1]]
+                    },
+                    &mut info.eaten,
+                );
+                for &k in &info.eaten {
+                    active[layout.food(k)] = false;
+                }
+                (reward, t.all_eaten())
+            }
+            Tracker::Target(t) => {
+                let [pu, pl, _, _] = m.base.placement(y[0], y[1]);
+                let c = layout.compartments;
+                // Node pair `j` of the arm: the base pair placed from `(θ, ω)`, the others
+                // from their state slots.
+                let pos = |upper: bool, j: usize| -> Vec2 {
+                    match (upper, j) {
+                        (true, 0) => pu,
+                        (false, 0) => pl,
+                        (true, j) => Vec2::new(y[4 * j - 2], y[4 * j - 1]),
+                        (false, j) => Vec2::new(y[4 * (c + j) - 2], y[4 * (c + j) - 1]),
+                    }
+                };
+                let round = m.scene.resolved_laws().f32_hit_test;
+                let inside = |p: [f64; 2]| {
+                    (1..=c).any(|j| {
+                        let q =
+                            [(true, j - 1), (true, j), (false, j), (false, j - 1)].map(|(u, k)| {
+                                let v = pos(u, k);
+                                if round {
+                                    [v.x as f32 as f64, v.y as f32 as f64]
+                                } else {
+                                    [v.x, v.y]
+                                }
+                            });
+                        quad_contains(q, p)
+                    })
+                };
+                let hit = t.check(&inside);
+                let reward = hit.map(|i| {
+                    info.targets_hit.push(i);
+                    t.rewards[i]
+                });
+                (reward, t.done())
+            }
+        }
+    }
+
+    /// The complete state with `y` and `activation` (see [`Env::state`](super::Env::state)).
+    pub fn state(&self, y: &[f64], activation: &[f64]) -> EnvState {
+        let task = match &self.tracker {
+            Tracker::Food(t) => TaskState {
+                eaten: t.eaten.clone(),
+                ..TaskState::default()
+            },
+            Tracker::Target(t) => TaskState {
+                progress: t.progress.clone(),
+                accomplished: t.accomplished.clone(),
+                targets: t.positions.clone(),
+                ..TaskState::default()
+            },
+        };
+        EnvState {
+            ode: y.to_vec(),
+            activations: activation.to_vec(),
+            elapsed_steps: self.elapsed,
+            status: self.status,
+            task,
+            seed: self.seed,
+            episode: self.episode,
+        }
+    }
+
+    /// Restores `s` (checked with [`check_state`](Self::check_state)) into the episode, `y`,
+    /// `activation` and the food's `active` flags.
+    pub fn set_state(
+        &mut self,
+        m: &Model,
+        s: &EnvState,
+        y: &mut [f64],
+        activation: &mut [f64],
+        active: &mut [bool],
+    ) {
+        y.copy_from_slice(&s.ode);
+        activation.copy_from_slice(&s.activations);
+        self.elapsed = s.elapsed_steps;
+        self.status = s.status;
+        self.seed = s.seed;
+        self.episode = s.episode;
+        self.has_reset = s.status != EpisodeStatus::NotStarted;
+        active.fill(true);
+        match &mut self.tracker {
+            Tracker::Food(t) => {
+                t.eaten.copy_from_slice(&s.task.eaten);
+                for (k, &e) in t.eaten.iter().enumerate() {
+                    active[m.layout.food(k)] = !e;
+                }
+            }
+            Tracker::Target(t) => {
+                t.progress.copy_from_slice(&s.task.progress);
+                t.accomplished.copy_from_slice(&s.task.accomplished);
+                t.positions.copy_from_slice(&s.task.targets);
+            }
+        }
+    }
+
+    pub fn check_state(&self, m: &Model, s: &EnvState) -> Result<(), EnvError> {
+        let bad = |field: &str, reason: String| EnvError::InvalidState {
+            field: field.to_string(),
+            reason,
+        };
+        let len = |field: &str, got: usize, expected: usize| {
+            if got == expected {
+                Ok(())
+            } else {
+                Err(bad(field, format!("has {got} values, expected {expected}")))
+            }
+        };
+        len("ode", s.ode.len(), m.layout.state_len())?;
+        if let Some(i) = s.ode.iter().position(|x| !x.is_finite()) {
+            return Err(bad("ode", format!("value {i} is not finite")));
+        }
+        let bound = m.scene.divergence_bound;
+        if let Some(i) = s.ode.iter().position(|x| x.abs() > bound) {
+            return Err(bad(
+                "ode",
+                format!(
+                    "value {i} = {} exceeds the divergence bound {bound}",
+                    s.ode[i]
+                ),
+            ));
+        }
+        len(
+            "activations",
+            s.activations.len(),
+            3 * m.layout.compartments,
+        )?;
+        if let Some(i) = s.activations.iter().position(|a| !(0.0..=1.0).contains(a)) {
+            return Err(bad("activations", format!("value {i} is not in [0, 1]")));
+        }
+        let t = &s.task;
+        match &self.tracker {
+            Tracker::Food(f) => {
+                len("task.eaten", t.eaten.len(), f.eaten.len())?;
+                len("task.progress", t.progress.len(), 0)?;
+                len("task.accomplished", t.accomplished.len(), 0)?;
+                len("task.targets", t.targets.len(), 0)?;
+            }
+            Tracker::Target(g) => {
+                len("task.eaten", t.eaten.len(), 0)?;
+                len("task.progress", t.progress.len(), g.node_count())?;
+                len("task.accomplished", t.accomplished.len(), g.node_count())?;
+                len("task.targets", t.targets.len(), g.positions.len())?;
+                if t.targets.iter().flatten().any(|x| !x.is_finite()) {
+                    return Err(bad("task.targets", "positions must be finite".into()));
+                }
+                if let Some(i) = (0..g.node_count()).find(|&i| t.progress[i] > g.max_progress(i)) {
+                    return Err(bad(
+                        "task.progress",
+                        format!("value {i} = {} is out of range", t.progress[i]),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_options(m: &Model, o: &ResetOptions) -> Result<(), EnvError> {
+    let bad = |field: &str, reason: String| EnvError::InvalidOptions {
+        field: field.to_string(),
+        reason,
+    };
+    if let Some(a) = o.base_angle {
+        if !a.is_finite() {
+            return Err(bad("base_angle", format!("{a} is not a finite number")));
+        }
+    }
+    let lists = [
+        ("food_positions", &o.food_positions, m.scene.food_count()),
+        (
+            "target_positions",
+            &o.target_positions,
+            m.scene.target_count(),
+        ),
+    ];
+    for (field, list, expected) in lists {
+        if let Some(ps) = list {
+            if ps.len() != expected {
+                return Err(bad(
+                    field,
+                    format!("has {} positions, expected {expected}", ps.len()),
+                ));
+            }
+            if let Some(i) = ps
+                .iter()
+                .position(|p| !p[0].is_finite() || !p[1].is_finite())
+            {
+                return Err(bad(field, format!("position {i} is not finite")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Turns the arm (not the food) rigidly by `angle` about the base centre.
+fn rotate_arm(m: &Model, y: &mut [f64], angle: f64) {
+    if angle == 0.0 {
+        return;
+    }
+    let (s, c) = angle.sin_cos();
+    let rot = |v: Vec2| Vec2::new(c * v.x - s * v.y, s * v.x + c * v.y);
+    let center = m.base.center;
+    y[0] += angle;
+    for slot in 0..2 * m.layout.compartments {
+        let o = 2 + 4 * slot;
+        let p = center + rot(Vec2::new(y[o], y[o + 1]) - center);
+        let v = rot(Vec2::new(y[o + 2], y[o + 3]));
+        y[o..o + 4].copy_from_slice(&[p.x, p.y, v.x, v.y]);
+    }
+}
+
+fn put(y: &mut [f64], o: usize, p: [f64; 2], v: [f64; 2]) {
+    y[o..o + 4].copy_from_slice(&[p[0], p[1], v[0], v[1]]);
+}
+
+fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
+    lo + (hi - lo) * rng.gen::<f64>()
+}
+
+fn offset(rng: &mut ChaCha8Rng, b: Option<OffsetBox>, p: [f64; 2]) -> [f64; 2] {
+    match b {
+        Some(b) => {
+            let d = v2([uniform(rng, b.x[0], b.x[1]), uniform(rng, b.y[0], b.y[1])]);
+            [p[0] + d.x, p[1] + d.y]
+        }
+        None => p,
+    }
+}

@@ -1,0 +1,259 @@
+//! A batch gives every environment, bit for bit, what an `Env` of the same scene gives alone:
+//! observations, rewards, flags, infos and states, through resets, episode ends (time limits,
+//! food eaten, divergence), restored states, steps in slices and in chunks, on every built-in
+//! scene, a folded arm whose legs repel, both variants, both lane-parallel integrators, and a
+//! scene stepped one environment after another (DOPRI5).
+
+use octopus_sim::scene::{Arm, IntegratorKind, Node, NodePair, TaskSpec};
+use octopus_sim::{EndReason, Env, EnvBatch, EpisodeStatus, ResetOptions, Scene, Variant};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// A 16-compartment arm folded into a hairpin whose legs are 0.6 apart (inside the repulsion
+/// threshold), as in `tests/pruning.rs`.
+fn hairpin(variant: Variant) -> Scene {
+    let mut centre: Vec<([f64; 2], [f64; 2])> = Vec::new();
+    for i in 0..=6 {
+        centre.push(([i as f64, 0.5], [0.0, 1.0]));
+    }
+    for k in 1..=3 {
+        let a = -std::f64::consts::FRAC_PI_2 + std::f64::consts::PI * k as f64 / 4.0;
+        let (s, c) = a.sin_cos();
+        centre.push(([6.0 + 0.8 * c, 1.3 + 0.8 * s], [-c, -s]));
+    }
+    for i in (0..=6).rev() {
+        centre.push(([i as f64, 2.1], [0.0, -1.0]));
+    }
+    let mut scene = Scene::builtin("target").unwrap();
+    scene.name = format!("hairpin ({variant:?})");
+    scene.variant = variant;
+    scene.arm = Arm {
+        pairs: centre
+            .iter()
+            .map(|(p, n)| {
+                let node = |s: f64| Node {
+                    mass: 1.0,
+                    position: [p[0] + s * 0.5 * n[0], p[1] + s * 0.5 * n[1]],
+                    velocity: [0.0, 0.0],
+                };
+                NodePair {
+                    upper: node(1.0),
+                    lower: node(-1.0),
+                }
+            })
+            .collect(),
+    };
+    scene.validate().unwrap();
+    scene
+}
+
+/// How a run steps the batch.
+#[derive(Clone, Copy, Debug)]
+enum Mode {
+    Whole,
+    /// Slices of this many integrator steps.
+    Slices(u32),
+    /// Chunks of this many environments.
+    Chunks(usize),
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+/// Runs `n` environments of `scene` for `actions` steps both ways and compares everything.
+fn agree(scene: &Scene, n: usize, actions: usize, seed: u64, mode: Mode) -> Seen {
+    let name = &scene.name;
+    let mut batch = EnvBatch::new(scene.clone(), n).unwrap();
+    let mut lone: Vec<Env> = (0..n).map(|_| Env::new(scene.clone()).unwrap()).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let options = |k: usize| ResetOptions {
+        base_angle: (k % 3 == 1).then_some(0.05 * k as f64),
+        ..ResetOptions::default()
+    };
+    for (i, env) in lone.iter_mut().enumerate() {
+        // Environment 0 is left unstarted for a while: skipped by the batch's steps.
+        if i == 0 {
+            continue;
+        }
+        let a = env.reset(Some(seed + i as u64), &options(i)).unwrap();
+        let b = batch.reset(i, Some(seed + i as u64), &options(i)).unwrap();
+        assert_eq!(a, b);
+    }
+    let a = batch.spec().action_space.len();
+    let mut ended = 0;
+    let mut seen = Seen::default();
+    for k in 0..actions {
+        if k == 5 {
+            lone[0].reset(Some(99), &ResetOptions::default()).unwrap();
+            batch.reset(0, Some(99), &ResetOptions::default()).unwrap();
+        }
+        let flat: Vec<f64> = (0..n * a).map(|_| rng.gen()).collect();
+        match mode {
+            Mode::Whole => batch.step(&flat).unwrap(),
+            Mode::Slices(budget) => {
+                batch.begin_step(&flat).unwrap();
+                while !batch.continue_step(budget).unwrap() {}
+            }
+            Mode::Chunks(c) => {
+                for mut chunk in batch.chunks_mut(c) {
+                    let r = chunk.envs();
+                    chunk.step(&flat[r.start * a..r.end * a]).unwrap();
+                }
+            }
+        }
+        for i in 0..n {
+            let (done, rest) = lone.split_at_mut(i);
+            let env = &mut rest[0];
+            let ctx = format!("{name} ({mode:?}) env {i} action {k}");
+            let running = env.status() == EpisodeStatus::Running;
+            match batch.outcome(i) {
+                Some(got) => {
+                    assert!(running, "{ctx}: stepped while not running");
+                    let want = env.step(&flat[i * a..(i + 1) * a]).unwrap();
+                    assert_eq!(*got, want, "{ctx}");
+                    assert_eq!(got.reward.to_bits(), want.reward.to_bits(), "{ctx}");
+                    seen.eaten |= !want.info.eaten.is_empty();
+                    seen.diverged |= want.info.reason == Some(EndReason::Diverged);
+                }
+                None => assert!(!running, "{ctx}: running but skipped"),
+            }
+            assert_eq!(bits(batch.observation(i)), bits(env.observation()), "{ctx}");
+            assert_eq!(batch.status(i), env.status(), "{ctx}");
+            if env.status() == EpisodeStatus::Over {
+                ended += 1;
+                let info = env.reset(None, &options(k)).unwrap();
+                assert_eq!(batch.reset(i, None, &options(k)).unwrap(), info, "{ctx}");
+            } else if (k + i) % 37 == 36 {
+                // A reset in the middle of an episode.
+                env.reset(Some(k as u64), &ResetOptions::default()).unwrap();
+                batch
+                    .reset(i, Some(k as u64), &ResetOptions::default())
+                    .unwrap();
+            } else if (k + i) % 53 == 52 {
+                // A state restored from another environment of the batch (one already
+                // compared after this step).
+                let j = i.saturating_sub(1);
+                if i > 0 && done[j].status() != EpisodeStatus::NotStarted {
+                    let s = batch.state(j);
+                    assert_eq!(s, done[j].state(), "{ctx}: state of {j}");
+                    batch.set_state(i, &s).unwrap();
+                    env.set_state(&s).unwrap();
+                }
+            }
+        }
+    }
+    for (i, env) in lone.iter().enumerate() {
+        assert_eq!(batch.state(i), env.state(), "{name}: final state of {i}");
+    }
+    assert!(ended > 0, "{name}: no episode ended");
+    seen
+}
+
+/// What a run went through.
+#[derive(Default)]
+struct Seen {
+    eaten: bool,
+    diverged: bool,
+}
+
+/// The scenes under test, each with a short time limit so that episodes end mid-run.
+fn scenes() -> Vec<Scene> {
+    let mut out = Vec::new();
+    for name in ["food", "legacy-food", "target", "legacy-target"] {
+        out.push(Scene::builtin(name).unwrap());
+    }
+    out.push(hairpin(Variant::Described));
+    out.push(hairpin(Variant::Legacy));
+    // Food in the mouth at once (eaten: inactive food), and an arm that leaves a tight bound
+    // (diverged: the state goes back).
+    let mut eat = Scene::builtin("legacy-food").unwrap();
+    eat.name = "legacy food, mouth on the first piece".into();
+    if let TaskSpec::Food(f) = &mut eat.task {
+        f.mouth.center = [5.0, 3.0];
+        f.mouth.radii = [0.5, 0.5];
+    }
+    out.push(eat);
+    let mut tight = Scene::builtin("food").unwrap();
+    tight.name = "food, tight divergence bound".into();
+    tight.divergence_bound = 12.001;
+    out.push(tight);
+    let mut se = Scene::builtin("food").unwrap();
+    se.name = "food, symplectic Euler".into();
+    se.integrator.method = IntegratorKind::SymplecticEuler;
+    (se.integrator.step, se.integrator.steps_per_action) = (0.1, 50);
+    out.push(se);
+    for s in &mut out {
+        match &mut s.task {
+            TaskSpec::Food(f) => f.time_limit = 25,
+            TaskSpec::Target(t) => t.time_limit = 25,
+        }
+    }
+    out
+}
+
+#[test]
+fn a_batch_steps_each_environment_as_it_steps_alone() {
+    for (k, scene) in scenes().iter().enumerate() {
+        let batch = EnvBatch::new(scene.clone(), 1).unwrap();
+        assert!(batch.in_lanes(), "{}", scene.name);
+        let seen = agree(scene, 6, 110, k as u64, Mode::Whole);
+        if scene.name.contains("mouth") {
+            assert!(seen.eaten, "{}: nothing eaten", scene.name);
+        }
+        if scene.name.contains("bound") {
+            assert!(seen.diverged, "{}: nothing diverged", scene.name);
+        }
+    }
+}
+
+#[test]
+fn slices_and_chunks_change_nothing() {
+    let scene = &scenes()[1];
+    agree(scene, 9, 60, 7, Mode::Slices(7));
+    agree(scene, 9, 60, 8, Mode::Chunks(4));
+    agree(&scenes()[4], 5, 60, 9, Mode::Chunks(1));
+}
+
+#[test]
+fn an_adaptive_scene_steps_its_environments_one_by_one() {
+    let mut scene = Scene::builtin("food").unwrap();
+    scene.name = "food, dopri5".into();
+    scene.integrator.method = IntegratorKind::Dopri5;
+    if let TaskSpec::Food(f) = &mut scene.task {
+        f.time_limit = 15;
+    }
+    assert!(!EnvBatch::new(scene.clone(), 2).unwrap().in_lanes());
+    agree(&scene, 3, 35, 3, Mode::Slices(5));
+}
+
+#[test]
+fn refusals_change_nothing() {
+    let mut batch = EnvBatch::new(Scene::builtin("food").unwrap(), 5).unwrap();
+    for i in 0..5 {
+        batch
+            .reset(i, Some(i as u64), &ResetOptions::default())
+            .unwrap();
+    }
+    let a = batch.spec().action_space.len();
+    let before = batch.observations().to_vec();
+    let mut actions = vec![0.5; 5 * a];
+    assert!(batch.step(&actions[1..]).is_err());
+    actions[3 * a + 2] = 1.5;
+    let e = batch.step(&actions).unwrap_err();
+    assert!(
+        matches!(e, octopus_sim::BatchError::Env { index: 3, .. }),
+        "{e}"
+    );
+    assert_eq!(batch.observations(), &before[..]);
+    assert!(batch.outcome(0).is_none());
+    actions[3 * a + 2] = 0.5;
+    batch.begin_step(&actions).unwrap();
+    assert!(batch.reset(1, None, &ResetOptions::default()).is_err());
+    assert!(batch.begin_step(&actions).is_err());
+    assert!(!batch.continue_step(3).unwrap());
+    assert!(batch.abandon_step());
+    assert_eq!(batch.observations(), &before[..]);
+    assert_eq!(batch.status(2), EpisodeStatus::Over);
+    assert!(batch.reset(7, None, &ResetOptions::default()).is_err());
+}
