@@ -85,7 +85,8 @@ impl Group {
         match &shared.lanes {
             Some(kernel) => {
                 let d = shared.layout.state_len();
-                let env = LaneEnv {
+                // NOTE: each built, not cloned: a clone would lose the lists' room.
+                let env = || LaneEnv {
                     episode: Episode::new(&shared.scene),
                     activation: vec![0.0; shared.action_len],
                     activation_prev: vec![0.0; shared.action_len],
@@ -97,7 +98,7 @@ impl Group {
                     y[LANES * k..LANES * k + LANES].fill(*v);
                 }
                 Group::Lanes(Box::new(LaneGroup {
-                    envs: vec![env; count],
+                    envs: (0..count).map(|_| env()).collect(),
                     y,
                     stepper: Stepper::new(&shared.scene.integrator, LANES * d),
                     scratch: kernel.scratch(),
@@ -106,13 +107,14 @@ impl Group {
                     column: vec![0.0; d],
                 }))
             }
-            None => Group::Each(vec![
-                Lone {
-                    env: shared.template.clone(),
-                    report: Report::new(capacity),
-                };
-                count
-            ]),
+            None => Group::Each(
+                (0..count)
+                    .map(|_| Lone {
+                        env: shared.template.clone(),
+                        report: Report::new(capacity),
+                    })
+                    .collect(),
+            ),
         }
     }
 

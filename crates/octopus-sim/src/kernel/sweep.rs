@@ -78,7 +78,7 @@ impl SweepParams {
 pub(crate) const RECORD: usize = 8;
 
 /// One arm's sweep order, neighbour list and hits.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub(crate) struct Sweep {
     /// Ids sorted along the sweep axis, as the reference had them after the last settled
     /// evaluation.
@@ -95,6 +95,27 @@ pub(crate) struct Sweep {
     pairs: Vec<(usize, usize)>,
     fresh: bool,
     hits: Vec<Hit>,
+}
+
+impl Clone for Sweep {
+    /// A copy with the lists' room too (a derived clone would give them none, and the copy
+    /// would allocate in its first steps).
+    fn clone(&self) -> Self {
+        let mut pairs = Vec::with_capacity(self.pairs.capacity());
+        pairs.extend_from_slice(&self.pairs);
+        let mut hits = Vec::with_capacity(self.hits.capacity());
+        hits.extend_from_slice(&self.hits);
+        Sweep {
+            order: self.order.clone(),
+            key: self.key.clone(),
+            rank: self.rank.clone(),
+            record: self.record.clone(),
+            pending: self.pending,
+            pairs,
+            hits,
+            fresh: self.fresh,
+        }
+    }
 }
 
 impl Sweep {
