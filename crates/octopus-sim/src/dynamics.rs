@@ -274,7 +274,7 @@ impl Dynamics {
     ) -> bool {
         match (&mut self.kernel, arrays) {
             (Some(kernel), Some(z)) => {
-                kernel.to_arrays(y, z);
+                kernel.observed_to_arrays(y, z);
                 kernel.set_activation(&self.activation);
                 let mut sys = Arrays {
                     kernel,
@@ -282,7 +282,7 @@ impl Dynamics {
                     active: &self.bodies.active,
                 };
                 let done = stepper.advance_slice(&mut sys, z, h, steps, progress, budget);
-                sys.kernel.from_arrays(z, y);
+                sys.kernel.arrays_to_observed(z, y);
                 done
             }
             _ => stepper.advance_slice(self, y, h, steps, progress, budget),

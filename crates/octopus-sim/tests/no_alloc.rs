@@ -91,7 +91,9 @@ fn stepping_a_batch_allocates_nothing() {
         let name = scene.name.clone();
         let mut batch = EnvBatch::new(scene, 7).unwrap();
         for i in 0..batch.len() {
-            batch.reset(i, Some(i as u64), &ResetOptions::default()).unwrap();
+            batch
+                .reset(i, Some(i as u64), &ResetOptions::default())
+                .unwrap();
         }
         let actions = vec![0.7; batch.len() * batch.spec().action_space.len()];
         // Restored before every step in the loop (food is eaten again, into lists that must

@@ -37,7 +37,7 @@ impl ArmKernel {
 
     /// Writes the observation-layout state `y` into `z` (the kernel's layout); the entries no
     /// slot maps to are left as they are (zero, when `z` started so).
-    pub fn to_arrays(&self, y: &[f64], z: &mut [f64]) {
+    pub fn observed_to_arrays(&self, y: &[f64], z: &mut [f64]) {
         let len = self.p.px.len();
         z[0] = y[0];
         z[1] = y[1];
@@ -51,7 +51,7 @@ impl ArmKernel {
     }
 
     /// Writes the kernel-layout state `z` back into `y`.
-    pub fn from_arrays(&self, z: &[f64], y: &mut [f64]) {
+    pub fn arrays_to_observed(&self, z: &[f64], y: &mut [f64]) {
         let len = self.p.px.len();
         y[0] = z[0];
         y[1] = z[1];

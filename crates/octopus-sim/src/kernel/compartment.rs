@@ -260,6 +260,8 @@ pub(crate) fn node<L: Lane>(
 ) -> [[L; 2]; 2] {
     let zero = L::splat(0.0);
     // Each node's friction factor `−k_f |v|`, once for both components.
+    // NOTE: a match, not `Option::map`: closures are not inlined into the AVX2 copy reliably.
+    #[allow(clippy::manual_map)]
     let iso = match t.isotropic {
         Some(nk) => Some([norm(uv[0], uv[1]).scale(nk), norm(lv[0], lv[1]).scale(nk)]),
         None => None,

@@ -12,7 +12,7 @@
 use super::compartment::{compartment, node, Coeff, Corners, Side, Terms, Tip};
 #[cfg(target_arch = "x86_64")]
 use super::lanes::Avx;
-use super::lanes::{Lane, V4};
+use super::lanes::{quads, quads_mut, Lane, V4};
 use super::repulsion::Scan;
 use super::sweep::{Points, Sweep, SweepParams};
 use super::ArmKernel;
@@ -76,19 +76,19 @@ pub(crate) type Sweeps<'a> = [Option<&'a mut Sweep>; LANES];
 
 /// One lane of the particle arrays.
 struct Lane1<'a> {
-    px: &'a [f64],
-    py: &'a [f64],
+    px: &'a [[f64; 4]],
+    py: &'a [[f64; 4]],
     lane: usize,
 }
 
 impl Points for Lane1<'_> {
     #[inline(always)]
     fn x(&self, i: usize) -> f64 {
-        self.px[LANES * i + self.lane]
+        self.px[i][self.lane]
     }
     #[inline(always)]
     fn y(&self, i: usize) -> f64 {
-        self.py[LANES * i + self.lane]
+        self.py[i][self.lane]
     }
 }
 
@@ -188,44 +188,40 @@ impl EnvsKernel {
     #[inline(always)]
     fn evaluate<L: Lane>(&self, s: &mut Scratch, sweeps: &mut Sweeps, y: &[f64], dy: &mut [f64]) {
         let layout = self.layout;
-        let (c, n) = (layout.compartments, layout.particles());
-        let g = at::<L>;
+        let (c, n, f) = (layout.compartments, layout.particles(), layout.food);
+        let arm = 2 * (c + 1);
+        // NOTE: every array is viewed as chunks of four lanes (one particle, or one entry,
+        // of the four arms), so that indexing is one bounds check and no address reloads.
+        let d = layout.state_len();
+        let (y4, dy4) = (quads(y, d), quads_mut(dy, d));
+        let (px, py) = (quads_mut(&mut s.px, n), quads_mut(&mut s.py, n));
+        let (vx, vy) = (quads_mut(&mut s.vx, n), quads_mut(&mut s.vy, n));
+        let (fx, fy) = (quads_mut(&mut s.fx, n), quads_mut(&mut s.fy, n));
+        let (bx, by) = (quads_mut(&mut s.built_x, n), quads_mut(&mut s.built_y, n));
+        let (act, food) = (quads(&s.act, 3 * c), quads(&s.food, f));
+        let g = L::get;
+
         // The base pair, per lane.
-        let mut theta = [[0.0; 4]; 2];
-        for (k, t) in theta.iter_mut().enumerate() {
-            t.copy_from_slice(&y[LANES * k..LANES * k + LANES]);
-        }
+        let (u0, l0) = (layout.upper(0), layout.lower(0));
         for l in 0..LANES {
-            let [pu, pl, vu, vl] = self.base.placement(theta[0][l], theta[1][l]);
-            for (i, q, v) in [(layout.upper(0), pu, vu), (layout.lower(0), pl, vl)] {
-                let at = LANES * i + l;
-                (s.px[at], s.py[at], s.vx[at], s.vy[at]) = (q.x, q.y, v.x, v.y);
-            }
+            let [pu, pl, vu, vl] = self.base.placement(y4[0][l], y4[1][l]);
+            (px[u0][l], py[u0][l], vx[u0][l], vy[u0][l]) = (pu.x, pu.y, vu.x, vu.y);
+            (px[l0][l], py[l0][l], vx[l0][l], vy[l0][l]) = (pl.x, pl.y, vl.x, vl.y);
         }
-        // Every other particle from the state; repulsion's scan of the positions.
+        // Every other particle from the state.
         for (k, &i) in self.slot_particle.iter().enumerate() {
-            let from = LANES * (2 + 4 * k);
-            let at = LANES * i;
-            for (a, d) in [&mut s.px, &mut s.py, &mut s.vx, &mut s.vy]
-                .into_iter()
-                .zip(0..4)
-            {
-                L::load(y, from + LANES * d).store(a, at);
-            }
+            let e = 2 + 4 * k;
+            px[i] = y4[e];
+            py[i] = y4[e + 1];
+            vx[i] = y4[e + 2];
+            vy[i] = y4[e + 3];
         }
+        // Repulsion's scan of the positions (every lane an arm of its own).
         let mut scan = Scan::<L>::new();
         if self.repulsion.is_some() {
             let one = [1.0; 4];
             for i in 0..n {
-                let (bx, by) = (
-                    s.built_x[LANES * i..LANES * i + 4]
-                        .try_into()
-                        .expect("four"),
-                    s.built_y[LANES * i..LANES * i + 4]
-                        .try_into()
-                        .expect("four"),
-                );
-                scan.add(g(&s.px, i), g(&s.py, i), [bx, by, &one]);
+                scan.add(g(&px[i]), g(&py[i]), [&bx[i], &by[i], &one]);
             }
         }
 
@@ -241,33 +237,32 @@ impl EnvsKernel {
                 (ua, la)
             };
             let corners = Corners {
-                uxa: g(&s.px, ua),
-                uya: g(&s.py, ua),
-                uxb: g(&s.px, ub),
-                uyb: g(&s.py, ub),
-                lxa: g(&s.px, la),
-                lya: g(&s.py, la),
-                lxb: g(&s.px, lb),
-                lyb: g(&s.py, lb),
-                uvxa: g(&s.vx, ua),
-                uvya: g(&s.vy, ua),
-                uvxb: g(&s.vx, ub),
-                uvyb: g(&s.vy, ub),
-                lvxa: g(&s.vx, la),
-                lvya: g(&s.vy, la),
-                lvxb: g(&s.vx, lb),
-                lvyb: g(&s.vy, lb),
+                uxa: g(&px[ua]),
+                uya: g(&py[ua]),
+                uxb: g(&px[ub]),
+                uyb: g(&py[ub]),
+                lxa: g(&px[la]),
+                lya: g(&py[la]),
+                lxb: g(&px[lb]),
+                lyb: g(&py[lb]),
+                uvxa: g(&vx[ua]),
+                uvya: g(&vy[ua]),
+                uvxb: g(&vx[ub]),
+                uvyb: g(&vy[ub]),
+                lvxa: g(&vx[la]),
+                lvya: g(&vy[la]),
+                lvxb: g(&vx[lb]),
+                lvyb: g(&vy[lb]),
             };
             let (side, tip) = if i < c {
                 let k = &self.coeffs[i];
-                let sp = splat3::<L>;
                 let coeff = Coeff {
-                    rest: sp(k.rest),
-                    inv_rest: sp(k.inv_rest),
-                    active: sp(k.active),
-                    passive: sp(k.passive),
-                    damping: sp(k.damping),
-                    act: std::array::from_fn(|m| g(&s.act, 3 * i + m)),
+                    rest: splat3(k.rest),
+                    inv_rest: splat3(k.inv_rest),
+                    active: splat3(k.active),
+                    passive: splat3(k.passive),
+                    damping: splat3(k.damping),
+                    act: [g(&act[3 * i]), g(&act[3 * i + 1]), g(&act[3 * i + 2])],
                     desired: L::splat(k.desired),
                 };
                 compartment(&t, &coeff, &corners, valid)
@@ -278,30 +273,30 @@ impl EnvsKernel {
             let lv = [corners.lvxa, corners.lvya];
             let [up, lo] = node(&t, &prev, &side, uv, lv);
             prev = tip;
-            up[0].store(&mut s.fx, LANES * ua);
-            up[1].store(&mut s.fy, LANES * ua);
-            lo[0].store(&mut s.fx, LANES * la);
-            lo[1].store(&mut s.fy, LANES * la);
+            up[0].put(&mut fx[ua]);
+            up[1].put(&mut fy[ua]);
+            lo[0].put(&mut fx[la]);
+            lo[1].put(&mut fy[la]);
         }
 
         // Food: its friction, starting from zero.
         let zero = L::splat(0.0);
-        for k in 0..layout.food {
-            let i = layout.food(k);
-            let (vx, vy) = (g(&s.vx, i), g(&s.vy, i));
-            let (fx, fy) = match self.food_friction {
+        for (k, live) in food.iter().enumerate() {
+            let i = arm + k;
+            let (fvx, fvy) = (g(&vx[i]), g(&vy[i]));
+            let (ffx, ffy) = match self.food_friction {
                 Some(nk) => {
-                    let live = g(&s.food, k).nonzero();
-                    let sp = L::splat(nk) * (vx * vx + vy * vy).sqrt();
+                    let live = g(live).nonzero();
+                    let sp = L::splat(nk) * (fvx * fvx + fvy * fvy).sqrt();
                     (
-                        (zero + vx * sp).or_zero(live),
-                        (zero + vy * sp).or_zero(live),
+                        (zero + fvx * sp).or_zero(live),
+                        (zero + fvy * sp).or_zero(live),
                     )
                 }
                 None => (zero, zero),
             };
-            fx.store(&mut s.fx, LANES * i);
-            fy.store(&mut s.fy, LANES * i);
+            ffx.put(&mut fx[i]);
+            ffy.put(&mut fy[i]);
         }
 
         // Repulsion, lane by lane.
@@ -309,32 +304,23 @@ impl EnvsKernel {
             let (along, worst) = scan.per_lane();
             for (l, sweep) in sweeps.iter_mut().enumerate() {
                 let Some(sweep) = sweep else { continue };
-                let from = if along[l] { &s.px } else { &s.py };
-                for (k, key) in s.keys.iter_mut().enumerate() {
-                    *key = from[LANES * k + l];
+                let from: &[[f64; 4]] = if along[l] { px } else { py };
+                for (key, p) in s.keys.iter_mut().zip(from) {
+                    *key = p[l];
                 }
                 sweep.sort(&s.keys);
-                let pts = Lane1 {
-                    px: &s.px,
-                    py: &s.py,
-                    lane: l,
-                };
-                let arm = 2 * (c + 1);
+                let pts = Lane1 { px, py, lane: l };
                 if sweep.stale() || worst[l] > params.moved {
-                    let food = &s.food;
-                    sweep.rebuild(params, &pts, |i| {
-                        i < arm || food[LANES * (i - arm) + l] != 0.0
-                    });
+                    sweep.rebuild(params, &pts, |i| i < arm || food[i - arm][l] != 0.0);
                     for i in 0..n {
-                        s.built_x[LANES * i + l] = s.px[LANES * i + l];
-                        s.built_y[LANES * i + l] = s.py[LANES * i + l];
+                        (bx[i][l], by[i][l]) = (px[i][l], py[i][l]);
                     }
                 }
                 for h in sweep.hits(params, &pts) {
-                    s.fx[LANES * h.a + l] += h.fx;
-                    s.fy[LANES * h.a + l] += h.fy;
-                    s.fx[LANES * h.b + l] -= h.fx;
-                    s.fy[LANES * h.b + l] -= h.fy;
+                    fx[h.a][l] += h.fx;
+                    fy[h.a][l] += h.fy;
+                    fx[h.b][l] -= h.fx;
+                    fy[h.b][l] -= h.fy;
                 }
             }
         }
@@ -343,62 +329,53 @@ impl EnvsKernel {
         if let Some(w) = &self.weight {
             let sf = L::splat(w.surface);
             for i in 0..n {
-                let (f, down) = (g(&s.fy, i), L::splat(w.down[i]));
-                let wet = sf.gt(g(&s.py, i));
+                let (fi, down) = (g(&fy[i]), L::splat(w.down[i]));
+                let wet = sf.gt(g(&py[i]));
                 let r = if w.separate {
-                    let gr = f + down;
+                    let gr = fi + down;
                     (gr + L::splat(w.up[i])).select(wet, gr)
                 } else {
-                    f.select(wet, f + down)
+                    fi.select(wet, fi + down)
                 };
-                let r = match i.checked_sub(2 * (c + 1)) {
-                    Some(k) => r.select(g(&s.food, k).nonzero(), f),
-                    None => r,
+                let r = if i < arm {
+                    r
+                } else {
+                    r.select(g(&food[i - arm]).nonzero(), fi)
                 };
-                r.store(&mut s.fy, LANES * i);
+                r.put(&mut fy[i]);
             }
         }
 
         // The derivative.
-        dy[..LANES].copy_from_slice(&y[LANES..2 * LANES]);
-        let (u0, l0) = (layout.upper(0), layout.lower(0));
+        dy4[0] = y4[1];
         for l in 0..LANES {
-            let (u, d) = (LANES * u0 + l, LANES * l0 + l);
-            dy[LANES + l] = self.base.alpha(
-                Vec2::new(s.px[u], s.py[u]),
-                Vec2::new(s.fx[u], s.fy[u]),
-                Vec2::new(s.fx[d], s.fy[d]),
+            dy4[1][l] = self.base.alpha(
+                Vec2::new(px[u0][l], py[u0][l]),
+                Vec2::new(fx[u0][l], fy[u0][l]),
+                Vec2::new(fx[l0][l], fy[l0][l]),
                 self.inv_mass[u0],
             );
         }
         for (k, &i) in self.slot_particle.iter().enumerate() {
-            let to = LANES * (2 + 4 * k);
+            let e = 2 + 4 * k;
             let inv = L::splat(self.inv_mass[i]);
-            let d = [
-                g(&s.vx, i),
-                g(&s.vy, i),
-                g(&s.fx, i) * inv,
-                g(&s.fy, i) * inv,
-            ];
-            let live = match i.checked_sub(2 * (c + 1)) {
-                Some(k) => g(&s.food, k).nonzero(),
-                None => valid,
-            };
-            for (j, v) in d.into_iter().enumerate() {
-                v.or_zero(live).store(dy, to + LANES * j);
+            let rates = [g(&vx[i]), g(&vy[i]), g(&fx[i]) * inv, g(&fy[i]) * inv];
+            if i < arm {
+                for (j, v) in rates.into_iter().enumerate() {
+                    v.put(&mut dy4[e + j]);
+                }
+            } else {
+                let live = g(&food[i - arm]).nonzero();
+                for (j, v) in rates.into_iter().enumerate() {
+                    v.or_zero(live).put(&mut dy4[e + j]);
+                }
             }
         }
     }
 }
 
-/// The four lanes of particle (or component) `i` of a `[i][lane]` array.
-// NOTE: functions, not closures: closures are not inlined into the AVX2 copy reliably.
-#[inline(always)]
-fn at<L: Lane>(a: &[f64], i: usize) -> L {
-    L::load(a, LANES * i)
-}
-
 /// Each of three constants in every lane.
+// NOTE: a function, not a closure: closures are not inlined into the AVX2 copy reliably.
 #[inline(always)]
 fn splat3<L: Lane>(a: [f64; 3]) -> [L; 3] {
     [L::splat(a[0]), L::splat(a[1]), L::splat(a[2])]
