@@ -11,7 +11,7 @@
 
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
-use crate::integrators::{ActionProgress, Integrator, OdeSystem};
+use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem};
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
@@ -41,6 +41,8 @@ pub struct Dynamics {
     pub activation: Vec<f64>,
     slots: Vec<usize>,
     kernel: Option<ArmKernel>,
+    /// The coordinates of the state vector: `θ`, and `(x, y)` of every slot.
+    runs: [CoordinateRun; 2],
 }
 
 /// Which terms a model is assembled with.
@@ -243,6 +245,16 @@ impl Dynamics {
             activation: vec![0.0; 3 * c],
             slots: layout.slot_particles(),
             kernel,
+            runs: [
+                CoordinateRun::block(0, 1, 1),
+                CoordinateRun {
+                    start: 2,
+                    len: 2,
+                    period: 4,
+                    count: (layout.state_len() - 2) / 4,
+                    offset: 2,
+                },
+            ],
         }
     }
 
@@ -326,6 +338,10 @@ impl OdeSystem for Dynamics {
         }
     }
 
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+        Some(&self.runs)
+    }
+
     fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
         if let Some(k) = &mut self.kernel {
             return k.derivative(&self.base, &self.bodies.active, &self.activation, y, dy);
@@ -364,6 +380,10 @@ impl OdeSystem for Arrays<'_> {
     #[inline]
     fn velocity_of(&self, i: usize) -> Option<usize> {
         self.kernel.arrays_velocity_of(i)
+    }
+
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+        Some(self.kernel.arrays_coordinates())
     }
 
     fn derivative(&mut self, z: &[f64], dz: &mut [f64]) {
@@ -416,6 +436,38 @@ mod tests {
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&da), bits(&db), "{}", scene.name);
             }
+        }
+    }
+
+    /// The coordinate runs the symplectic Euler method updates by blocks name exactly the
+    /// entries `velocity_of` names, in both layouts.
+    #[test]
+    fn coordinate_runs_are_velocity_of() {
+        fn agree(sys: &dyn OdeSystem, what: &str) {
+            let runs = sys.coordinate_runs().expect("runs");
+            for w in runs.windows(2) {
+                let end = w[0].start + (w[0].count - 1) * w[0].period + w[0].len;
+                assert!(end <= w[1].start, "{what}: runs in order");
+            }
+            for i in 0..sys.dim() {
+                let by_run = runs.iter().find_map(|r| r.velocity_of(i));
+                assert_eq!(by_run, sys.velocity_of(i), "{what}: entry {i}");
+            }
+        }
+        for name in ["food", "target"] {
+            let mut d = Dynamics::new(&Scene::builtin(name).unwrap());
+            agree(&d, name);
+            let base = d.base;
+            let active = d.bodies.active.clone();
+            let kernel = d.kernel.as_mut().expect("compiled");
+            agree(
+                &Arrays {
+                    kernel,
+                    base: &base,
+                    active: &active,
+                },
+                name,
+            );
         }
     }
 }

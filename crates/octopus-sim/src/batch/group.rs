@@ -4,7 +4,7 @@
 use super::Shared;
 use crate::env::{Episode, Model};
 use crate::error::{BatchError, EnvError};
-use crate::integrators::{ActionProgress, Integrator, OdeSystem, Stepper};
+use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem, Stepper};
 use crate::kernel::envs::{Scratch, Sweeps, LANES};
 use crate::kernel::Sweep;
 use crate::{Env, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo, StepOutcome};
@@ -473,6 +473,10 @@ impl OdeSystem for System<'_> {
             _ => None,
         };
         j.map(|j| LANES * j + l)
+    }
+
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+        Some(self.kernel.coordinates())
     }
 }
 

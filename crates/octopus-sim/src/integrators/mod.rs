@@ -20,6 +20,8 @@ pub use dopri5::{Dopri5, MAX_STEPS as DOPRI5_MAX_STEPS};
 pub use rk4::Rk4;
 pub use ros2::Ros2;
 pub use symplectic_euler::SymplecticEuler;
+// NOTE: defined with the vector updates that read it, below the integrators.
+pub use crate::kernel::vector::CoordinateRun;
 
 use crate::scene::{IntegratorKind, IntegratorSpec};
 
@@ -34,6 +36,13 @@ pub trait OdeSystem {
     /// it; the default says no entry is (and the method is then plain explicit Euler).
     fn velocity_of(&self, i: usize) -> Option<usize> {
         let _ = i;
+        None
+    }
+    /// The entries [`velocity_of`](OdeSystem::velocity_of) names, as runs in increasing order
+    /// (every run ahead of the next, none overlapping), so that the symplectic Euler method
+    /// updates whole blocks at once instead of asking entry by entry. `None` (the default):
+    /// ask entry by entry. Both give the same bits.
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
         None
     }
 }

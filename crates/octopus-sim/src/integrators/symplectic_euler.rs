@@ -4,9 +4,12 @@
 //!
 //! Written on the flat state with [`OdeSystem::velocity_of`]: a coordinate `i` with velocity
 //! `j` moves by `h (dy_i + h dy_j)`, which is `h v_new` for a moving particle (`dy_i = v`) and
-//! zero for a frozen one (`dy = 0`); every other entry takes an explicit Euler step.
+//! zero for a frozen one (`dy = 0`); every other entry takes an explicit Euler step. A system
+//! that names its coordinates as runs ([`OdeSystem::coordinate_runs`]) is updated block by
+//! block in vector registers, with the same operations.
 
 use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
+use crate::kernel::vector::symplectic_update;
 
 /// Symplectic Euler with a preallocated derivative buffer.
 #[derive(Debug, Clone)]
@@ -29,6 +32,9 @@ impl SymplecticEuler {
     pub fn step<S: OdeSystem + ?Sized>(&mut self, sys: &mut S, y: &mut [f64], h: f64) {
         sys.derivative(y, &mut self.dy);
         self.evaluations += 1;
+        if let Some(runs) = sys.coordinate_runs() {
+            return symplectic_update(y, &self.dy, h, runs);
+        }
         #[allow(clippy::needless_range_loop)] // index i is also another entry's
         for i in 0..y.len() {
             match sys.velocity_of(i) {
@@ -60,6 +66,7 @@ impl Integrator for SymplecticEuler {
 mod tests {
     use super::*;
     use crate::integrators::test_systems::{order, Spring};
+    use crate::integrators::CoordinateRun;
 
     #[test]
     fn first_order_with_bounded_oscillator_energy() {
@@ -78,5 +85,54 @@ mod tests {
         e.advance(&mut Spring(1.0), &mut y, 0.05, 125_000);
         let energy = y[0] * y[0] + y[1] * y[1];
         assert!((energy - 1.0).abs() < 0.05, "energy {energy}");
+    }
+
+    /// Three particles in a plane pulled by springs to each other, as `[x, y, vx, vy]` per
+    /// particle after one extra entry (a clock), with runs or without.
+    struct Springs {
+        runs: [CoordinateRun; 1],
+        by_runs: bool,
+    }
+    impl OdeSystem for Springs {
+        fn dim(&self) -> usize {
+            13
+        }
+        fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
+            dy[0] = 1.0;
+            for p in 0..3 {
+                let (i, j) = (1 + 4 * p, 1 + 4 * ((p + 1) % 3));
+                dy[i] = y[i + 2];
+                dy[i + 1] = y[i + 3];
+                dy[i + 2] = (y[j] - y[i]) * 0.7 - 0.1 * y[i + 2];
+                dy[i + 3] = (y[j + 1] - y[i + 1]).sin() - 0.1 * y[i + 3];
+            }
+        }
+        fn velocity_of(&self, i: usize) -> Option<usize> {
+            self.runs[0].velocity_of(i)
+        }
+        fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+            self.by_runs.then_some(&self.runs[..])
+        }
+    }
+
+    #[test]
+    fn block_updates_give_the_bits_of_entry_by_entry() {
+        let run = |by_runs: bool| {
+            let mut sys = Springs {
+                runs: [CoordinateRun {
+                    start: 1,
+                    len: 2,
+                    period: 4,
+                    count: 3,
+                    offset: 2,
+                }],
+                by_runs,
+            };
+            let mut e = SymplecticEuler::new(13);
+            let mut y: Vec<f64> = (0..13).map(|i| (i as f64 * 0.61).cos()).collect();
+            e.advance(&mut sys, &mut y, 0.0371, 500);
+            y.iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        };
+        assert_eq!(run(true), run(false));
     }
 }

@@ -12,6 +12,7 @@ use super::lanes::Avx;
 use super::lanes::V4;
 use super::lanes::{quads, quads_mut, Lane};
 use super::repulsion::Scan;
+use super::vector::CoordinateRun;
 use super::ArmKernel;
 use crate::forces::Base;
 use crate::math::Vec2;
@@ -71,6 +72,11 @@ impl ArmKernel {
             i if i >= 2 && i < 2 + 2 * len => Some(i + 2 * len),
             _ => None,
         }
+    }
+
+    /// The coordinates of [`arrays_velocity_of`](Self::arrays_velocity_of), as runs.
+    pub fn arrays_coordinates(&self) -> &[CoordinateRun] {
+        &self.runs
     }
 
     /// Takes the muscle activations for the evaluations that follow (in the kernel's layout,

@@ -15,6 +15,7 @@ use super::lanes::Avx;
 use super::lanes::{quads, quads_mut, Lane, V4};
 use super::repulsion::Scan;
 use super::sweep::{Points, Sweep, SweepParams};
+use super::vector::CoordinateRun;
 use super::ArmKernel;
 use crate::bodies::Layout;
 use crate::forces::Base;
@@ -48,6 +49,9 @@ pub(crate) struct EnvsKernel {
     /// The particle of each state slot.
     slot_particle: Vec<usize>,
     avx2: bool,
+    /// The coordinates of the four-arm state (entry `k` of lane `l` at `4k + l`): `θ`'s four
+    /// lanes, and `(x, y)` of every slot's.
+    runs: [CoordinateRun; 2],
 }
 
 /// Per-group scratch: the particle arrays `[particle][lane]`, the activations `[component]
@@ -115,6 +119,16 @@ impl ArmKernel {
             inv_mass: (0..n).map(|i| self.inv_mass[slot(i)]).collect(),
             slot_particle: layout.slot_particles(),
             avx2: self.avx2,
+            runs: [
+                CoordinateRun::block(0, LANES, LANES),
+                CoordinateRun {
+                    start: 2 * LANES,
+                    len: 2 * LANES,
+                    period: 4 * LANES,
+                    count: (layout.state_len() - 2) / 4,
+                    offset: 2 * LANES,
+                },
+            ],
         }
     }
 
@@ -154,6 +168,12 @@ impl EnvsKernel {
             food: vec![1.0; LANES * self.layout.food],
             keys: vec![0.0; self.layout.particles()],
         }
+    }
+
+    /// The coordinates of the four-arm state, as runs (see
+    /// [`OdeSystem::coordinate_runs`](crate::integrators::OdeSystem::coordinate_runs)).
+    pub fn coordinates(&self) -> &[CoordinateRun] {
+        &self.runs
     }
 
     /// Writes `f(y)` into `dy` for the four arms of a group (both `[entry][lane]`), with the

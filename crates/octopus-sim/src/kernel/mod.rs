@@ -36,6 +36,7 @@ mod weight;
 use crate::bodies::Layout;
 use crate::forces::{Base, ForceTerm};
 use crate::math::Vec2;
+use vector::CoordinateRun;
 
 use ladder::Ladder;
 #[cfg(target_arch = "x86_64")]
@@ -122,6 +123,8 @@ pub(crate) struct ArmKernel {
     weight: Option<Weight>,
     /// Run the copy of the kernels compiled for AVX2 (checked once, when compiled).
     avx2: bool,
+    /// The coordinates of the kernel's own state layout (`θ`, then every position array).
+    runs: [CoordinateRun; 2],
 }
 
 impl ArmKernel {
@@ -158,6 +161,10 @@ impl ArmKernel {
             repulsion: None,
             weight: None,
             avx2: avx2_available(),
+            runs: [
+                CoordinateRun::block(0, 1, 1),
+                CoordinateRun::block(2, 2 * len, 2 * len),
+            ],
             p,
         };
         // Each stage may appear once, in this order.

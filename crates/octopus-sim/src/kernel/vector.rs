@@ -84,3 +84,84 @@ unsafe fn add_scaled_avx2(out: &mut [f64], y: &[f64], s: f64, k: &[f64]) {
 unsafe fn rk4_update_avx2(y: &mut [f64], s: f64, k: [&[f64]; 4]) {
     rk4_update_plain(y, s, k)
 }
+
+/// The symplectic Euler update from the derivative `dy`: `y[i] += h · (dy[i] + h · dy[i + o])`
+/// for the coordinates of `runs` (rate at `i + o`), `y[i] += h · dy[i]` for every other entry
+/// (see [`crate::integrators::SymplecticEuler`]).
+pub fn symplectic_update(y: &mut [f64], dy: &[f64], h: f64, runs: &[CoordinateRun]) {
+    #[cfg(target_arch = "x86_64")]
+    if super::avx2_available() {
+        // SAFETY: as in `add_scaled`.
+        #[allow(unsafe_code)]
+        unsafe {
+            return symplectic_update_avx2(y, dy, h, runs);
+        }
+    }
+    symplectic_update_plain(y, dy, h, runs)
+}
+
+#[inline(always)]
+fn symplectic_update_plain(y: &mut [f64], dy: &[f64], h: f64, runs: &[CoordinateRun]) {
+    let n = y.len();
+    let dy = &dy[..n];
+    // Entries before `next` are done.
+    let mut next = 0;
+    for r in runs {
+        for k in 0..r.count {
+            let a = r.start + k * r.period;
+            let b = a + r.len;
+            axpy_plain(&mut y[next..a], h, &dy[next..a]);
+            let (yc, dc, dv) = (&mut y[a..b], &dy[a..b], &dy[a + r.offset..b + r.offset]);
+            for ((y, d), v) in yc.iter_mut().zip(dc).zip(dv) {
+                *y += h * (d + h * v);
+            }
+            next = b;
+        }
+    }
+    axpy_plain(&mut y[next..], h, &dy[next..]);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[allow(unsafe_code)]
+unsafe fn symplectic_update_avx2(y: &mut [f64], dy: &[f64], h: f64, runs: &[CoordinateRun]) {
+    symplectic_update_plain(y, dy, h, runs)
+}
+
+/// Coordinates of a mechanical state vector whose rates are other entries, in a regular
+/// pattern (see
+/// [`OdeSystem::coordinate_runs`](crate::integrators::OdeSystem::coordinate_runs)): for each `k < count`, the `len` entries from
+/// `start + k · period` are coordinates, and entry `i` among them has its rate at
+/// `i + offset`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CoordinateRun {
+    /// The first coordinate.
+    pub start: usize,
+    /// Coordinates per block.
+    pub len: usize,
+    /// Distance from one block's start to the next's (at least `len`).
+    pub period: usize,
+    /// Number of blocks.
+    pub count: usize,
+    /// Distance from a coordinate to its rate.
+    pub offset: usize,
+}
+
+impl CoordinateRun {
+    /// One block of `len` coordinates from `start`, rates `offset` further on.
+    pub const fn block(start: usize, len: usize, offset: usize) -> Self {
+        CoordinateRun {
+            start,
+            len,
+            period: len,
+            count: 1,
+            offset,
+        }
+    }
+
+    /// `Some(i + offset)` when entry `i` is one of the run's coordinates.
+    pub fn velocity_of(&self, i: usize) -> Option<usize> {
+        let k = i.checked_sub(self.start)?;
+        (k / self.period < self.count && k % self.period < self.len).then_some(i + self.offset)
+    }
+}
