@@ -10,15 +10,18 @@
 //! - [`Ros2`]: a two-stage L-stable Rosenbrock-W method of order 2 for the stiff muscle and
 //!   pressure springs, fixed step, Jacobian by finite differences at every step.
 
+mod band;
 mod dopri5;
 mod linalg;
 mod rk4;
 mod ros2;
+mod sparsity;
 mod symplectic_euler;
 
 pub use dopri5::{Dopri5, MAX_STEPS as DOPRI5_MAX_STEPS};
 pub use rk4::Rk4;
 pub use ros2::Ros2;
+pub use sparsity::Sparsity;
 pub use symplectic_euler::SymplecticEuler;
 
 use crate::scene::{IntegratorKind, IntegratorSpec};
@@ -34,6 +37,13 @@ pub trait OdeSystem {
     /// it; the default says no entry is (and the method is then plain explicit Euler).
     fn velocity_of(&self, i: usize) -> Option<usize> {
         let _ = i;
+        None
+    }
+    /// Which entries each derivative may depend on, for implicit integrators ([`Ros2`]) to
+    /// build and factor their Jacobian as a band. The default, `None`, declares nothing: the
+    /// Jacobian is then taken as dense (`dim` evaluations and a `dim³` factorisation per step).
+    /// Called once, when an integrator is built for the system.
+    fn jacobian_sparsity(&self) -> Option<Sparsity> {
         None
     }
 }
