@@ -13,6 +13,7 @@
 //! and for sizing slices of work, not a promise: a caller that must bound time measures it.
 
 use crate::bodies::Layout;
+use crate::integrators::BandShape;
 use crate::scene::{IntegratorKind, Scene};
 
 /// Heap bytes an env holds besides its arrays: the scene, task trackers and small vectors.
@@ -30,8 +31,11 @@ const FRESH_BASE_BYTES: u64 = 8 * 1024;
 const EVALUATION_NS: f64 = 250.0;
 /// See [`EVALUATION_NS`].
 const EVALUATION_NS_PER_PARTICLE: f64 = 18.0;
-/// Reference nanoseconds per floating-point operation of dense linear algebra (ROS2).
-const DENSE_NS_PER_FLOP: f64 = 0.5;
+/// Reference nanoseconds per unit of ROS2's band work ([`BandShape::linear_work`]): the
+/// factorisation, two solves and the Jacobian's extraction. Calibrated as a ratio to the
+/// evaluations (callgrind instruction counts of one step, ROS2 against RK4, arm-100 to
+/// arm-1000: ROS2 costs 12.6–14× RK4).
+const BAND_NS_PER_UNIT: f64 = 2.5;
 
 /// The estimated cost of an env of one scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -66,21 +70,20 @@ impl EnvCost {
         let n = layout.state_len() as u64;
         let particles = layout.particles();
         let spec = scene.integrator;
-        let (stage_vectors, dense_matrices) = integrator_buffers(spec.method);
-        let clone_bytes = BASE_BYTES
-            + n * (CLONE_BYTES_PER_ELEMENT + 8 * stage_vectors)
-            + dense_matrices * 8 * n * n;
-        let fresh_bytes = clone_bytes + FRESH_BASE_BYTES + n * FRESH_BYTES_PER_ELEMENT;
+        let band = layout.ros2_band_shape();
+        let (own, shared) = integrator_bytes(spec.method, n, &band);
+        let clone_bytes = BASE_BYTES + n * CLONE_BYTES_PER_ELEMENT + own;
+        let fresh_bytes = clone_bytes + FRESH_BASE_BYTES + n * FRESH_BYTES_PER_ELEMENT + shared;
         let evaluation = EVALUATION_NS + EVALUATION_NS_PER_PARTICLE * particles as f64;
-        let nf = n as f64;
         let ns_per_integrator_step = match spec.method {
             IntegratorKind::Rk4 => 4.0 * evaluation,
             IntegratorKind::SymplecticEuler => evaluation,
             IntegratorKind::Dopri5 => 6.0 * evaluation,
-            // A finite-difference Jacobian (one evaluation per column and one more), the
-            // dense LU factorisation and two solves.
+            // A banded Jacobian from a few grouped evaluations, its factorisation and two
+            // solves: linear in the arm.
             IntegratorKind::Ros2 => {
-                (nf + 2.0) * evaluation + (nf * nf * nf / 3.0 + 4.0 * nf * nf) * DENSE_NS_PER_FLOP
+                band.evaluations_per_step() as f64 * evaluation
+                    + band.linear_work() * BAND_NS_PER_UNIT
             }
         };
         let max_integrator_steps_per_action = match spec.method {
@@ -115,17 +118,17 @@ impl EnvCost {
     }
 }
 
-/// State-length vectors and state-length-squared matrices an integrator keeps.
-fn integrator_buffers(method: IntegratorKind) -> (u64, u64) {
+/// Heap bytes of an integrator's buffers for a state of length `n`: those each env holds,
+/// and those clones share (ROS2's plan).
+fn integrator_bytes(method: IntegratorKind, n: u64, band: &BandShape) -> (u64, u64) {
     match method {
         // k1..k4 and a stage.
-        IntegratorKind::Rk4 => (5, 0),
+        IntegratorKind::Rk4 => (5 * 8 * n, 0),
         // Seven stages, a stage sum and the candidate.
-        IntegratorKind::Dopri5 => (9, 0),
+        IntegratorKind::Dopri5 => (9 * 8 * n, 0),
         // The derivative.
-        IntegratorKind::SymplecticEuler => (1, 0),
-        // f0, k1, k2, a stage, scratch and the pivots; the Jacobian and its factors.
-        IntegratorKind::Ros2 => (6, 2),
+        IntegratorKind::SymplecticEuler => (8 * n, 0),
+        IntegratorKind::Ros2 => (band.own_bytes(), band.shared_bytes()),
     }
 }
 
@@ -144,13 +147,24 @@ mod tests {
     }
 
     #[test]
-    fn ros2_grows_with_the_square_of_the_state() {
-        let mut scene = Scene::builtin("arm-100").unwrap();
-        let rk4 = EnvCost::of(&scene);
-        scene.integrator.method = IntegratorKind::Ros2;
-        let ros2 = EnvCost::of(&scene);
-        assert!(ros2.clone_bytes > 2 * 8 * 802 * 802);
-        assert!(ros2.ns_per_integrator_step > 100.0 * rk4.ns_per_integrator_step);
+    fn ros2_grows_linearly_with_the_arm() {
+        let cost = |name: &str, method| {
+            let mut scene = Scene::builtin(name).unwrap();
+            scene.integrator.method = method;
+            EnvCost::of(&scene)
+        };
+        let (small, big) = (
+            cost("arm-100", IntegratorKind::Ros2),
+            cost("arm-1000", IntegratorKind::Ros2),
+        );
+        assert!(big.clone_bytes < 11 * small.clone_bytes);
+        assert!(big.ns_per_integrator_step < 11.0 * small.ns_per_integrator_step);
+        // Dearer than RK4 per step (about 26 evaluations and the band's algebra against 4),
+        // and within a few megabytes for a thousand compartments.
+        let rk4 = cost("arm-1000", IntegratorKind::Rk4);
+        let ratio = big.ns_per_integrator_step / rk4.ns_per_integrator_step;
+        assert!((10.0..20.0).contains(&ratio), "{ratio}");
+        assert!(big.clone_bytes < 4 << 20, "{}", big.clone_bytes);
     }
 
     #[test]

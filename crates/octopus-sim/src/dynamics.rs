@@ -9,9 +9,11 @@
 //! [`Dynamics::unpruned`] assembles every term, gravity and buoyancy apart, and repulsion over
 //! all pairs, evaluated one item at a time: the reference the fast path is tested against.
 
+mod sparsity;
+
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
-use crate::integrators::OdeSystem;
+use crate::integrators::{OdeSystem, Sparsity};
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
@@ -277,6 +279,11 @@ impl OdeSystem for Dynamics {
             i if (i - 2) % 4 < 2 => Some(i + 2),
             _ => None,
         }
+    }
+
+    /// The arm's structure (see [`Layout::jacobian_sparsity`]).
+    fn jacobian_sparsity(&self) -> Option<Sparsity> {
+        Some(self.layout.jacobian_sparsity())
     }
 
     fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {

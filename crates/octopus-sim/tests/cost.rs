@@ -73,23 +73,19 @@ fn the_memory_model_is_a_close_upper_bound() {
         "arm-400",
     ] {
         for method in IntegratorKind::ALL {
-            if method == IntegratorKind::Ros2 && name == "arm-400" {
-                continue;
-            }
             let mut scene = Scene::builtin(name).unwrap();
             scene.integrator.method = method;
             cases.push((format!("{name}/{}", method.name()), scene));
         }
     }
+    // ROS2 grows linearly with the arm (it was a dense dim² Jacobian and its LU, 1 GB here).
+    let mut long = Scene::builtin("arm-1000").unwrap();
+    long.integrator.method = IntegratorKind::Ros2;
+    cases.push(("arm-1000/ros2".into(), long));
     let mut failures = Vec::new();
     for (label, scene) in &cases {
         let est = EnvCost::of(scene);
-        let steps = if scene.integrator.method == IntegratorKind::Ros2 {
-            1
-        } else {
-            3
-        };
-        let (fresh, clone) = measure(scene, steps);
+        let (fresh, clone) = measure(scene, 3);
         println!(
             "{label:28} fresh {fresh:>10} est {:>10} ({:.2}x)   clone {clone:>10} est {:>10} ({:.2}x)",
             est.fresh_bytes,

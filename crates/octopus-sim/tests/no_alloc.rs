@@ -43,6 +43,10 @@ fn stepping_allocates_nothing() {
             .iter()
             .map(|n| (n.to_string(), Scene::builtin(n).unwrap()))
             .collect();
+    // ROS2's banded path on a long arm.
+    let mut long = Scene::builtin("arm-50").unwrap();
+    long.integrator.method = IntegratorKind::Ros2;
+    scenes.push(("arm-50 with ros2".into(), long));
     // Every integrator, on both variants.
     for base in ["food", "legacy-food"] {
         for method in IntegratorKind::ALL {

@@ -96,7 +96,7 @@ impl Env {
             TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
         };
         let spec = Arc::new(EnvSpec::new(&scene, &layout));
-        let stepper = Stepper::new(&scene.integrator, layout.state_len());
+        let stepper = Stepper::new(&scene.integrator, &dynamics);
         Ok(Env {
             spec,
             stepper,

@@ -8,7 +8,8 @@
 //!   controller, landing exactly on action boundaries;
 //! - [`SymplecticEuler`]: semi-implicit Euler, velocities then positions, fixed step;
 //! - [`Ros2`]: a two-stage L-stable Rosenbrock-W method of order 2 for the stiff muscle and
-//!   pressure springs, fixed step, Jacobian by finite differences at every step.
+//!   pressure springs, fixed step, Jacobian by finite differences at every step (banded for a
+//!   system that declares its [`Sparsity`]).
 
 mod band;
 mod dopri5;
@@ -20,7 +21,7 @@ mod symplectic_euler;
 
 pub use dopri5::{Dopri5, MAX_STEPS as DOPRI5_MAX_STEPS};
 pub use rk4::Rk4;
-pub use ros2::Ros2;
+pub use ros2::{BandShape, Ros2};
 pub use sparsity::Sparsity;
 pub use symplectic_euler::SymplecticEuler;
 
@@ -122,8 +123,10 @@ pub enum Stepper {
 }
 
 impl Stepper {
-    /// The integrator of `spec` for a state of length `dim`.
-    pub fn new(spec: &IntegratorSpec, dim: usize) -> Self {
+    /// The integrator of `spec` for `sys` (its state length and, for ROS2, its declared
+    /// structure).
+    pub fn new<S: OdeSystem + ?Sized>(spec: &IntegratorSpec, sys: &S) -> Self {
+        let dim = sys.dim();
         match spec.method {
             IntegratorKind::Rk4 => Stepper::Rk4(Rk4::new(dim)),
             IntegratorKind::Dopri5 => {
@@ -131,7 +134,7 @@ impl Stepper {
                 Stepper::Dopri5(Dopri5::new(dim, rtol, atol))
             }
             IntegratorKind::SymplecticEuler => Stepper::SymplecticEuler(SymplecticEuler::new(dim)),
-            IntegratorKind::Ros2 => Stepper::Ros2(Ros2::new(dim)),
+            IntegratorKind::Ros2 => Stepper::Ros2(Ros2::for_system(sys)),
         }
     }
 
