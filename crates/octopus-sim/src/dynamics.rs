@@ -9,9 +9,11 @@
 //! [`Dynamics::unpruned`] assembles every term, gravity and buoyancy apart, and repulsion over
 //! all pairs, evaluated one item at a time: the reference the fast path is tested against.
 
+mod sparsity;
+
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
-use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem};
+use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem, Sparsity};
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
@@ -340,6 +342,11 @@ impl OdeSystem for Dynamics {
 
     fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
         Some(&self.runs)
+    }
+
+    /// The arm's structure (see [`Layout::jacobian_sparsity`]).
+    fn jacobian_sparsity(&self) -> Option<Sparsity> {
+        Some(self.layout.jacobian_sparsity())
     }
 
     fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {

@@ -62,12 +62,16 @@ impl Env {
         let episode = Episode::new(&scene);
         let spec = Arc::new(EnvSpec::new(&scene, &layout));
         // NOTE: methods that update the state entry by entry integrate in the kernels' own
-        // layout (the same bits, fewer copies per evaluation); the others in the observation's.
+        // layout (the same bits, fewer copies per evaluation); the others in the observation's
+        // (ROS2 with the arm's declared Jacobian structure).
         let arrays = match scene.integrator.method {
             IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler => dynamics.arrays_len(),
             IntegratorKind::Dopri5 | IntegratorKind::Ros2 => None,
         };
-        let stepper = Stepper::new(&scene.integrator, arrays.unwrap_or(layout.state_len()));
+        let stepper = match arrays {
+            Some(len) => Stepper::new(&scene.integrator, len),
+            None => Stepper::for_system(&scene.integrator, &dynamics),
+        };
         Ok(Env {
             spec,
             stepper,
