@@ -456,12 +456,14 @@ fn write<L: Lane>(d: &mut [f64], from: [&[f64]; 5]) {
 
 /// Heap bytes an env of `layout` integrated with `stage_vectors` state-length buffers holds for
 /// the compiled kernels beyond what integrating in the observation's layout holds (for the cost
-/// model): the repulsion's sort record, two per-slot masks, and, when `arrays` (RK4, symplectic
-/// Euler), the state in the kernels' layout with the stages at that length.
+/// model): the repulsion's sort record and the room of its pair and hit lists, two per-slot
+/// masks, and, when `arrays` (RK4, symplectic Euler), the state in the kernels' layout with the
+/// stages at that length.
 pub(crate) fn extra_heap_bytes(layout: Layout, stage_vectors: u64, arrays: bool) -> u64 {
     let (_, len) = Particles::lengths(layout.compartments, layout.food);
     let len = len as u64;
-    let record = 8 * sweep::RECORD as u64 * len;
+    let room = (std::mem::size_of::<(usize, usize)>() + std::mem::size_of::<sweep::Hit>()) as u64;
+    let record = 8 * sweep::RECORD as u64 * len + sweep::LIST_ROOM as u64 * room * len;
     let masks = 8 * 2 * len;
     let (state, observed) = (2 + 4 * len, layout.state_len() as u64);
     let extra = if arrays {

@@ -77,6 +77,10 @@ impl SweepParams {
 /// Key vectors recorded before the order is brought up to date.
 pub(crate) const RECORD: usize = 8;
 
+/// Room for neighbour pairs and hits per particle, reserved when a sweep is built and kept by
+/// its clones (so that stepping allocates nothing; the cost model counts it).
+pub(crate) const LIST_ROOM: usize = 16;
+
 /// One arm's sweep order, neighbour list and hits.
 #[derive(Debug)]
 pub(crate) struct Sweep {
@@ -133,9 +137,9 @@ impl Sweep {
             rank,
             record: vec![0.0; RECORD * len],
             pending: 0,
-            pairs: Vec::with_capacity(16 * n),
+            pairs: Vec::with_capacity(LIST_ROOM * n),
             fresh: false,
-            hits: Vec::with_capacity(16 * n),
+            hits: Vec::with_capacity(LIST_ROOM * n),
         }
     }
 
