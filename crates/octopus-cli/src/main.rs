@@ -16,7 +16,39 @@ use std::io::{IsTerminal, Write};
 use std::process::ExitCode;
 use tracing_subscriber::EnvFilter;
 
+// NOTE: with glibc's allocator a server that had served a big batch stayed at its peak
+// resident size after the session closed; the memory budget counts what sessions hold, so
+// the process should give back what they gave back. mimalloc does, once told to purge at
+// once (`return_freed_memory`).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
+/// mimalloc's option numbers (`enum mi_option_e` of its mimalloc.h, the same in v2 and v3;
+/// the Rust bindings name only some of them).
+const MI_OPTION_ARENA_EAGER_COMMIT: std::ffi::c_int = 4;
+const MI_OPTION_PURGE_DELAY: std::ffi::c_int = 15;
+
+/// Makes mimalloc return freed pages to the system at once and commit its arenas on demand.
+/// By default it purges freed pages a second later, but only when the thread that owns them
+/// allocates again, so an idle server kept 220 MiB of four closed `arm-1000` batches; with
+/// these settings it kept 12 MiB (tests/test_governance.py). The hot path allocates nothing
+/// per step, so the extra system calls happen only when sessions come and go.
+#[allow(unsafe_code)] // the one FFI call of the binary: mimalloc's option setter
+fn return_freed_memory() {
+    // SAFETY: plain setters of mimalloc's option table, called once before any other thread
+    // exists. The current value is checked first, so that a mimalloc whose numbering differs
+    // is left alone instead of having some other option changed.
+    unsafe {
+        let delay = libmimalloc_sys::mi_option_get(MI_OPTION_PURGE_DELAY);
+        if delay == 10 || delay == 1000 {
+            libmimalloc_sys::mi_option_set(MI_OPTION_PURGE_DELAY, 0);
+            libmimalloc_sys::mi_option_set(MI_OPTION_ARENA_EAGER_COMMIT, 0);
+        }
+    }
+}
+
 fn main() -> ExitCode {
+    return_freed_memory();
     let cli = Cli::parse();
     match cli.command {
         Command::Scenes => {
@@ -226,6 +258,32 @@ fn bench(args: &args::BenchArgs) -> ExitCode {
     }
 }
 
+/// Raises the soft limit on open files to the hard limit, as servers do: each session
+/// holds a socket (and a recording file), and the default soft limit (often 1024) is below
+/// what `--max-connections` allows. The server survives running out (its accept loop backs
+/// off), but it should not run out early; warn when even the hard limit is tight.
+fn raise_file_limit(max_connections: usize) {
+    use nix::sys::resource::{getrlimit, setrlimit, Resource};
+    let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE) else {
+        return;
+    };
+    if soft < hard && setrlimit(Resource::RLIMIT_NOFILE, hard, hard).is_err() {
+        tracing::warn!(soft, hard, "cannot raise the open-file limit");
+    }
+    let limit = getrlimit(Resource::RLIMIT_NOFILE).map_or(soft, |(s, _)| s);
+    // A session can hold its socket and a recording; the listeners, logs and runtime
+    // need some more.
+    let needed = 2 * max_connections as u64 + 64;
+    if limit < needed {
+        tracing::warn!(
+            open_file_limit = limit,
+            max_connections,
+            "the open-file limit is low for --max-connections: connections beyond it wait \
+             (the accept loop backs off) until sessions close"
+        );
+    }
+}
+
 /// Runs the server until SIGINT or SIGTERM.
 fn serve(args: ServeArgs) -> ExitCode {
     if let Err(e) = init_logging(args.log_level.as_deref()) {
@@ -258,6 +316,7 @@ fn serve(args: ServeArgs) -> ExitCode {
             return ExitCode::from(2);
         }
     }
+    raise_file_limit(config.max_connections);
     let runtime = match tokio::runtime::Runtime::new() {
         Ok(rt) => rt,
         Err(e) => {

@@ -12,14 +12,15 @@ use super::log::{LogLine, SummaryRecord};
 use super::seeds::{episode_seed, seed_hash};
 use super::{sanitize_agent, score, Evaluation};
 use crate::command::{Command, Context};
+use crate::encoding::Encoding;
 use crate::error::{ErrorCode, ProtoError};
+use crate::escape::Escaped;
 use crate::protocol::{
-    json_kind, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply, EvalStepReply,
-    EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
+    json_kind, ActionData, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply,
+    EvalStepReply, EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
 };
 use crate::session::SimHandle;
 use octopus_sim::{Env, ResetOptions};
-use serde_json::Value;
 use std::sync::Arc;
 use std::time::Instant;
 use tracing::{error, info};
@@ -172,6 +173,7 @@ impl AgentRun {
         sim.call(|session| {
             Ok(ReplyBody::Spec(SpecReply {
                 spec: session.env()?.spec().clone(),
+                encoding: None,
             }))
         })
         .await
@@ -190,7 +192,7 @@ impl AgentRun {
 
     async fn step(
         &mut self,
-        action: Vec<Value>,
+        action: ActionData,
         arrived: Instant,
         sim: &SimHandle,
     ) -> Result<ReplyBody, ProtoError> {
@@ -249,7 +251,7 @@ impl AgentRun {
         }
         Ok(ReplyBody::EvalStep(EvalStepReply {
             step: StepReply {
-                observation,
+                observation: observation.into(),
                 reward: outcome.reward,
                 terminated: outcome.terminated,
                 truncated: outcome.truncated,
@@ -310,7 +312,13 @@ impl AgentRun {
             .await
             .map_err(|_| ProtoError::internal("the results log writer failed"))?;
         self.summarized = true;
-        self.print_table("complete");
+        // A summary that did not reach the log leaves the run incomplete on disk, so the
+        // operator is not told otherwise.
+        self.print_table(if written.is_ok() {
+            "complete"
+        } else {
+            "incomplete: the results log cannot be written"
+        });
         written.map_err(|e| {
             error!(cause = %e, "results log");
             ProtoError::internal("the server cannot write its results log")
@@ -413,65 +421,101 @@ impl AgentRun {
         self.eval.print(&format!("{table}\n"));
     }
 
-    /// The connection ended early: record the episode in flight as aborted
-    /// and every later one as not played, then the summary. Synchronous, so
-    /// the lines are on disk before the handler (and the server) is gone.
-    fn end_early(&mut self) {
-        let Some(live) = self.live.take() else {
+    /// The connection has ended: if the run was not complete, its remaining lines are
+    /// written (on a blocking thread, so no other agent waits for this one's disk) and the
+    /// table printed. Nothing finished is lost: the handler awaits this before it ends, and
+    /// the server waits for the handlers.
+    pub async fn end(mut self) {
+        let Some((lines, status)) = self.early_lines() else {
             return;
         };
-        let suite = &self.eval.suite;
-        let why = if live.delivered.is_some() {
-            Abort::Disconnect
-        } else {
-            Abort::NotPlayed
-        };
-        let mut pending = vec![(live.aborted(why), live)];
-        let (first_scene, first_episode) = (pending[0].1.scene_index, pending[0].1.episode + 1);
-        for (si, entry) in suite.scenes.iter().enumerate().skip(first_scene) {
-            let from = if si == first_scene { first_episode } else { 0 };
-            for episode in from..entry.episodes {
-                let seed = episode_seed(&suite.secret, &suite.name, &entry.label, episode);
-                let live = Live::new(
-                    si,
-                    entry.label.clone(),
-                    episode,
-                    seed_hash(seed),
-                    self.eval.plan.scenes[si].time_limit,
-                    self.eval.floors[si],
-                );
-                pending.push((live.aborted(Abort::NotPlayed), live));
-            }
+        // The table first: whoever reads the log's last line finds the table printed.
+        self.print_table(status);
+        let log = self.eval.log.clone();
+        match tokio::task::spawn_blocking(move || log.append_all(&lines)).await {
+            Ok(Ok(())) => {}
+            Ok(Err(e)) => error!(cause = %e, "results log"),
+            Err(e) => error!(cause = %e, "the results log writer failed"),
         }
-        for (result, live) in pending {
-            let line = self.record(&live, result.clone());
-            if let Err(e) = self.eval.log.append(&line) {
-                error!(cause = %e, "results log");
-            }
-            self.results.push(result);
-        }
-        info!(
-            agent = self.agent.as_deref().unwrap_or_default(),
-            "evaluation run ended early"
-        );
-        if let Err(e) = self.eval.log.append(&self.summary(false)) {
-            error!(cause = %e, "results log");
+    }
+
+    /// The connection ended early: the episode in flight as aborted, every later one as
+    /// not played, then the summary; `None` if the run was complete (or never started).
+    fn early_lines(&mut self) -> Option<(Vec<LogLine>, &'static str)> {
+        if self.agent.is_none() || self.summarized {
+            return None;
         }
         self.summarized = true;
-        self.print_table("incomplete: the connection ended");
+        let mut lines = Vec::new();
+        if let Some(live) = self.live.take() {
+            let suite = &self.eval.suite;
+            let why = if live.delivered.is_some() {
+                Abort::Disconnect
+            } else {
+                Abort::NotPlayed
+            };
+            let mut pending = vec![(live.aborted(why), live)];
+            let (first_scene, first_episode) = (pending[0].1.scene_index, pending[0].1.episode + 1);
+            for (si, entry) in suite.scenes.iter().enumerate().skip(first_scene) {
+                let from = if si == first_scene { first_episode } else { 0 };
+                for episode in from..entry.episodes {
+                    let seed = episode_seed(&suite.secret, &suite.name, &entry.label, episode);
+                    let live = Live::new(
+                        si,
+                        entry.label.clone(),
+                        episode,
+                        seed_hash(seed),
+                        self.eval.plan.scenes[si].time_limit,
+                        self.eval.floors[si],
+                    );
+                    pending.push((live.aborted(Abort::NotPlayed), live));
+                }
+            }
+            for (result, live) in pending {
+                lines.push(self.record(&live, result.clone()));
+                self.results.push(result);
+            }
+        }
+        info!(
+            agent = %Escaped(self.agent.as_deref().unwrap_or_default()),
+            "evaluation run ended early"
+        );
+        lines.push(self.summary(false));
+        Some((lines, "incomplete: the connection ended"))
     }
 }
 
 impl Drop for AgentRun {
+    /// Only reached without [`AgentRun::end`] when the connection task was cancelled (the
+    /// shutdown grace ran out) or panicked: write what is left here, synchronously.
     fn drop(&mut self) {
-        if self.agent.is_some() && !self.summarized {
-            self.end_early();
+        if let Some((lines, status)) = self.early_lines() {
+            if let Err(e) = self.eval.log.append_all(&lines) {
+                error!(cause = %e, "results log");
+            }
+            self.print_table(status);
         }
     }
 }
 
 /// The action as numbers; length and range are the environment's checks.
-fn to_action(values: &[Value]) -> Result<Vec<f64>, ProtoError> {
+/// A base64 action is binary64 (an evaluation session has no `make`).
+fn to_action(action: &ActionData) -> Result<Vec<f64>, ProtoError> {
+    let values = match action {
+        ActionData::Array(values) => values,
+        ActionData::Base64(text) => {
+            let values = Encoding::F64
+                .unpack_any(text)
+                .map_err(|e| ProtoError::bad_action(format!("action {e}")))?;
+            return match values.iter().position(|x| !x.is_finite()) {
+                Some(i) => Err(ProtoError::bad_action(format!(
+                    "action[{i}] is {}, expected a finite number in [0, 1]",
+                    values[i]
+                ))),
+                None => Ok(values),
+            };
+        }
+    };
     values
         .iter()
         .enumerate()

@@ -97,26 +97,28 @@ impl Episode {
         activation: &mut [f64],
     ) -> Result<ResetInfo, EnvError> {
         check_options(m, options)?;
-        match seed {
-            Some(s) => {
-                self.seed = s;
-                self.episode = 0;
-            }
-            None if self.has_reset => self.episode += 1,
-            None => {}
-        }
-        self.has_reset = true;
-        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        rng.set_stream(self.episode);
+        // NOTE: nothing changes until the new episode's state is known to fit the observation
+        // bounds: the seed, the counter and the state are computed first and committed at the
+        // end, so a refused reset leaves the environment as it was.
+        let (seed, episode) = match seed {
+            Some(s) => (s, 0),
+            None if self.has_reset => (self.seed, self.episode + 1),
+            None => (self.seed, self.episode),
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(episode);
         let rand = m.scene.randomize;
         let drawn_angle = rand.base_angle.map(|[lo, hi]| uniform(&mut rng, lo, hi));
         let angle = options.base_angle.or(drawn_angle).unwrap_or(0.0);
 
-        y.copy_from_slice(m.initial);
-        rotate_arm(m, y, angle);
+        // A copy, not `y`: that may hold the state before an action in progress, which a
+        // refused reset must leave as it was.
+        let mut first = m.initial.to_vec();
+        rotate_arm(m, &mut first, angle);
         let layout = m.layout;
-        match &mut self.tracker {
-            Tracker::Food(t) => {
+        let mut targets = None;
+        match &self.tracker {
+            Tracker::Food(_) => {
                 let TaskSpec::Food(task) = &m.scene.task else {
                     unreachable!("tracker follows the task")
                 };
@@ -124,10 +126,9 @@ impl Episode {
                     let drawn = offset(&mut rng, rand.food_offset, food.position);
                     let p = options.food_positions.as_ref().map_or(drawn, |ps| ps[k]);
                     let o = layout.food_offset(k);
-                    y[o] = p[0];
-                    y[o + 1] = p[1];
+                    first[o] = p[0];
+                    first[o + 1] = p[1];
                 }
-                t.reset();
             }
             Tracker::Target(t) => {
                 let drawn: Vec<[f64; 2]> = t
@@ -135,10 +136,18 @@ impl Episode {
                     .iter()
                     .map(|p| offset(&mut rng, rand.target_offset, *p))
                     .collect();
-                let positions = options.target_positions.as_ref().unwrap_or(&drawn);
-                t.reset(positions);
+                targets = Some(options.target_positions.clone().unwrap_or(drawn));
             }
         }
+        check_bounds(m, &first, targets.as_deref(), options)?;
+        y.copy_from_slice(&first);
+        match &mut self.tracker {
+            Tracker::Food(t) => t.reset(),
+            Tracker::Target(t) => t.reset(targets.as_deref().unwrap_or_default()),
+        }
+        self.seed = seed;
+        self.episode = episode;
+        self.has_reset = true;
         active.fill(true);
         activation.fill(0.0);
         self.elapsed = 0;
@@ -367,6 +376,7 @@ impl Episode {
         if let Some(i) = s.activations.iter().position(|a| !(0.0..=1.0).contains(a)) {
             return Err(bad("activations", format!("value {i} is not in [0, 1]")));
         }
+        check_counters(m, s)?;
         let t = &s.task;
         match &self.tracker {
             Tracker::Food(f) => {
@@ -383,6 +393,21 @@ impl Episode {
                 if t.targets.iter().flatten().any(|x| !x.is_finite()) {
                     return Err(bad("task.targets", "positions must be finite".into()));
                 }
+                // Held to the observation bounds like the state: targets may become part of
+                // the observation.
+                if let Some(k) = t
+                    .targets
+                    .iter()
+                    .position(|p| p.iter().any(|x| x.abs() > bound))
+                {
+                    return Err(bad(
+                        "task.targets",
+                        format!(
+                            "position {k} = {:?} exceeds the divergence bound {bound:?}",
+                            t.targets[k]
+                        ),
+                    ));
+                }
                 if let Some(i) = (0..g.node_count()).find(|&i| t.progress[i] > g.max_progress(i)) {
                     return Err(bad(
                         "task.progress",
@@ -393,6 +418,110 @@ impl Episode {
         }
         Ok(())
     }
+}
+
+/// The counters must describe an episode this environment could be in: a counter that
+/// wrapped or ran past the time limit would never truncate the episode.
+fn check_counters(m: &Model, s: &EnvState) -> Result<(), EnvError> {
+    let bad = |field: &str, reason: String| EnvError::InvalidState {
+        field: field.to_string(),
+        reason,
+    };
+    let limit = m.scene.task.time_limit();
+    let steps = s.elapsed_steps;
+    match s.status {
+        EpisodeStatus::NotStarted if steps != 0 => Err(bad(
+            "elapsed_steps",
+            format!("is {steps} with status not_started: an episode that has not started has taken no step (expected 0)"),
+        )),
+        EpisodeStatus::Running if steps >= limit => Err(bad(
+            "elapsed_steps",
+            format!(
+                "is {steps} with status running: a running episode has taken fewer steps than \
+                 the time limit {limit} (it is over at {limit})"
+            ),
+        )),
+        EpisodeStatus::Over if steps > limit => Err(bad(
+            "elapsed_steps",
+            format!("is {steps}, more than the time limit {limit} of this scene"),
+        )),
+        _ if s.episode == u64::MAX => Err(bad(
+            "episode",
+            format!(
+                "is {}: the next reset would have no episode number left (at most {})",
+                u64::MAX,
+                u64::MAX - 1
+            ),
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Refuses a reset whose state would put a value outside the declared observation bounds
+/// (the scene's `divergence_bound`) on the wire; targets are held to them too, as they may
+/// become part of the observation. The scene's own draws are checked by scene validation, so
+/// a refusal names the option responsible.
+fn check_bounds(
+    m: &Model,
+    y: &[f64],
+    targets: Option<&[[f64; 2]]>,
+    o: &ResetOptions,
+) -> Result<(), EnvError> {
+    let bound = m.scene.divergence_bound;
+    let outside = |v: f64| !v.is_finite() || v.abs() > bound;
+    let refuse = |field: &str, what: String| EnvError::InvalidOptions {
+        field: field.to_string(),
+        reason: format!(
+            "{what} lies outside the observation bounds [-{bound:?}, {bound:?}] (the scene's \
+             divergence_bound)"
+        ),
+    };
+    let layout = m.layout;
+    if let Some(i) = y.iter().position(|&v| outside(v)) {
+        let food = (0..layout.food).find(|&k| {
+            let at = layout.food_offset(k);
+            (at..at + 4).contains(&i)
+        });
+        return Err(match (food, o.base_angle, &o.food_positions) {
+            (Some(k), _, Some(ps)) => refuse(
+                "food_positions",
+                format!("position {k} = [{:?}, {:?}]", ps[k][0], ps[k][1]),
+            ),
+            (None, Some(a), _) if i == 0 => refuse(
+                "base_angle",
+                format!("{a:?} turns the base angle to {:?}, which", y[0]),
+            ),
+            (None, Some(a), _) => refuse(
+                "base_angle",
+                format!(
+                    "{a:?} turns the arm until observation value {i} = {:?}, which",
+                    y[i]
+                ),
+            ),
+            _ => refuse(
+                "(scene)",
+                format!(
+                    "the scene's own reset puts observation value {i} at {:?}, which",
+                    y[i]
+                ),
+            ),
+        });
+    }
+    if let Some(ts) = targets {
+        if let Some(k) = ts.iter().position(|p| outside(p[0]) || outside(p[1])) {
+            let field = if o.target_positions.is_some() {
+                "target_positions"
+            } else {
+                "(scene)"
+            };
+            let p = ts[k];
+            return Err(refuse(
+                field,
+                format!("position {k} = [{:?}, {:?}]", p[0], p[1]),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_options(m: &Model, o: &ResetOptions) -> Result<(), EnvError> {
