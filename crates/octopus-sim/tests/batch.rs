@@ -1,11 +1,13 @@
 //! A batch gives every environment, bit for bit, what an `Env` of the same scene gives alone:
 //! observations, rewards, flags, infos and states, through resets, episode ends (time limits,
-//! food eaten, divergence), restored states, steps in slices and in chunks, on every built-in
+//! food eaten, divergence), refused resets, restored states, steps in slices and in chunks, on every built-in
 //! scene, a folded arm whose legs repel, both variants, both lane-parallel integrators, and a
 //! scene stepped one environment after another (DOPRI5).
 
 use octopus_sim::scene::{Arm, IntegratorKind, Node, NodePair, TaskSpec};
-use octopus_sim::{EndReason, Env, EnvBatch, EpisodeStatus, ResetOptions, Scene, Variant};
+use octopus_sim::{
+    BatchError, EndReason, Env, EnvBatch, EpisodeStatus, ResetOptions, Scene, Variant,
+};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -67,6 +69,7 @@ fn agree(scene: &Scene, n: usize, actions: usize, seed: u64, mode: Mode) -> Seen
     let mut batch = EnvBatch::new(scene.clone(), n).unwrap();
     let mut lone: Vec<Env> = (0..n).map(|_| Env::new(scene.clone()).unwrap()).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut seen = Seen::default();
     let options = |k: usize| ResetOptions {
         base_angle: (k % 3 == 1).then_some(0.05 * k as f64),
         ..ResetOptions::default()
@@ -76,13 +79,11 @@ fn agree(scene: &Scene, n: usize, actions: usize, seed: u64, mode: Mode) -> Seen
         if i == 0 {
             continue;
         }
-        let a = env.reset(Some(seed + i as u64), &options(i)).unwrap();
-        let b = batch.reset(i, Some(seed + i as u64), &options(i)).unwrap();
-        assert_eq!(a, b);
+        let ctx = format!("{name}: first reset of {i}");
+        seen.refused |= !reset_both(env, &mut batch, i, Some(seed + i as u64), &options(i), &ctx);
     }
     let a = batch.spec().action_space.len();
     let mut ended = 0;
-    let mut seen = Seen::default();
     for k in 0..actions {
         if k == 5 {
             lone[0].reset(Some(99), &ResetOptions::default()).unwrap();
@@ -122,14 +123,12 @@ fn agree(scene: &Scene, n: usize, actions: usize, seed: u64, mode: Mode) -> Seen
             assert_eq!(batch.status(i), env.status(), "{ctx}");
             if env.status() == EpisodeStatus::Over {
                 ended += 1;
-                let info = env.reset(None, &options(k)).unwrap();
-                assert_eq!(batch.reset(i, None, &options(k)).unwrap(), info, "{ctx}");
+                seen.refused |= !reset_both(env, &mut batch, i, None, &options(k), &ctx);
             } else if (k + i) % 37 == 36 {
                 // A reset in the middle of an episode.
-                env.reset(Some(k as u64), &ResetOptions::default()).unwrap();
-                batch
-                    .reset(i, Some(k as u64), &ResetOptions::default())
-                    .unwrap();
+                let seed = Some(k as u64);
+                let started = reset_both(env, &mut batch, i, seed, &ResetOptions::default(), &ctx);
+                assert!(started, "{ctx}: the default start refused");
             } else if (k + i) % 53 == 52 {
                 // A state restored from another environment of the batch (one already
                 // compared after this step).
@@ -150,11 +149,51 @@ fn agree(scene: &Scene, n: usize, actions: usize, seed: u64, mode: Mode) -> Seen
     seen
 }
 
+/// Resets environment `i` of `batch` and its lone twin `env` alike and checks that both give
+/// the same answer: the same infos, or the same refusal (a reset whose options would start the
+/// arm outside the observation bounds is refused, honest spaces, and must change nothing in
+/// either). Returns whether the reset was accepted.
+fn reset_both(
+    env: &mut Env,
+    batch: &mut EnvBatch,
+    i: usize,
+    seed: Option<u64>,
+    options: &ResetOptions,
+    ctx: &str,
+) -> bool {
+    let status = env.status();
+    let want = env
+        .reset(seed, options)
+        .map_err(|source| BatchError::Env { index: i, source });
+    let got = batch.reset(i, seed, options);
+    assert_eq!(got, want, "{ctx}: reset");
+    if want.is_err() {
+        assert_eq!(
+            env.status(),
+            status,
+            "{ctx}: a refused reset changed the status"
+        );
+    }
+    assert_eq!(
+        batch.status(i),
+        env.status(),
+        "{ctx}: status after the reset"
+    );
+    assert_eq!(
+        bits(batch.observation(i)),
+        bits(env.observation()),
+        "{ctx}: reset"
+    );
+    want.is_ok()
+}
+
 /// What a run went through.
 #[derive(Default)]
 struct Seen {
     eaten: bool,
     diverged: bool,
+    /// A reset was refused (by both sides alike).
+    refused: bool,
 }
 
 /// The scenes under test, each with a short time limit so that episodes end mid-run.
@@ -203,6 +242,8 @@ fn a_batch_steps_each_environment_as_it_steps_alone() {
         }
         if scene.name.contains("bound") {
             assert!(seen.diverged, "{}: nothing diverged", scene.name);
+            // Its bound lies just past the arm's reach: a turned start is refused.
+            assert!(seen.refused, "{}: no reset refused", scene.name);
         }
     }
 }
