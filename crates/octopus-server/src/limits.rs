@@ -60,8 +60,9 @@ pub const DEFAULT_MAX_STEP_SECONDS: f64 = 10.0;
 
 /// The largest unit of work that cannot be divided, as estimated in reference time: one
 /// integrator step of one environment. Work is interleaved between sessions at these
-/// boundaries, so a scene whose single integrator step would take longer (a dense ROS2
-/// Jacobian of a very long arm) is refused with `over_budget` at `make`.
+/// boundaries, so a scene whose single integrator step would take longer is refused with
+/// `over_budget` at `make`. Steps are linear in the arm (ROS2's Jacobian is banded), so only
+/// arms far past [`DEFAULT_MAX_COMPARTMENTS`] meet it: a ROS2 step of ~120,000 compartments.
 pub const MAX_INDIVISIBLE_SECONDS: f64 = 0.25;
 
 /// Default grace period at shutdown, in seconds (`--shutdown-grace`): requests in flight may

@@ -9,9 +9,13 @@
 mod common;
 
 use common::{err_code, ok_data, Client, TestServer};
-use octopus_server::limits::AccessToken;
+use octopus_server::limits::{AccessToken, MAX_INDIVISIBLE_SECONDS};
 use octopus_server::Config;
+use octopus_sim::scene::IntegratorKind;
+use octopus_sim::{ArmGenerator, EnvCost, SceneCatalogue};
 use serde_json::{json, Value};
+use std::path::Path;
+use std::sync::Arc;
 use std::time::Duration;
 
 /// Long enough for any event on a loaded machine; only a hang reaches it.
@@ -70,16 +74,92 @@ async fn makes_over_the_memory_budgets_are_refused_with_the_estimate() {
     server.shutdown().await;
 }
 
+/// Compartments of an arm whose single ROS2 step the cost model puts over
+/// [`MAX_INDIVISIBLE_SECONDS`] (about 0.3 s): far past the default limit of 1,000, so only
+/// a server whose operator raised `--max-compartments` (and offers such a scene) can meet it.
+const INDIVISIBLE_COMPARTMENTS: usize = 150_000;
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_dense_ros2_arm_is_refused_for_its_indivisible_step() {
+async fn an_integrator_step_too_long_to_divide_is_refused_up_front() {
+    // An operator's scene: a ROS2 arm so long that one integrator step (the unit the
+    // executor cannot cut) is estimated over the limit, while a whole action (one step) is
+    // within the per-request CPU budget, so only the indivisible-unit rule refuses it.
+    let mut scene = ArmGenerator::with_compartments(INDIVISIBLE_COMPARTMENTS).scene();
+    scene.integrator.method = IntegratorKind::Ros2;
+    scene.integrator.steps_per_action = 1;
+    let cost = EnvCost::of(&scene);
+    let config = Config {
+        max_compartments: INDIVISIBLE_COMPARTMENTS,
+        ..Config::default()
+    };
+    assert!(
+        cost.ns_per_integrator_step * 1e-9 > MAX_INDIVISIBLE_SECONDS,
+        "the scene is divisible ({} ns per step): the test proves nothing",
+        cost.ns_per_integrator_step
+    );
+    assert!(cost.ns_per_action() * 1e-9 < config.max_step_time.as_secs_f64());
+    let mut catalogue = SceneCatalogue::new();
+    catalogue
+        .add_file(Path::new("long-ros2.json"), &scene.to_json_string())
+        .unwrap();
+    drop(scene);
+    let config = Config {
+        scenes: Arc::new(catalogue),
+        ..config
+    };
+    let server = TestServer::start(config).await;
+    let mut c = server.connect().await;
+    ok_data(
+        &c.request(json!({"id": 1, "type": "make", "data": {"scene": "food"}}))
+            .await,
+        "make",
+    );
+    ok_data(
+        &c.request(json!({"id": 2, "type": "reset", "data": {"seed": 3}}))
+            .await,
+        "reset",
+    );
+    let before = c.request(json!({"id": 3, "type": "observe"})).await;
+    let reply = c
+        .request(json!({"id": 4, "type": "make", "data": {"scene": "long-ros2"}}))
+        .await;
+    let msg = err_code(&reply, "over_budget");
+    assert!(msg.contains("for one integrator step"), "{msg}");
+    assert!(msg.contains("cannot be divided"), "{msg}");
+    // Refused before anything was built or swapped in: the previous environment is kept,
+    // as it was, and steps.
+    let after = c.request(json!({"id": 5, "type": "observe"})).await;
+    assert_eq!(before["data"], after["data"]);
+    ok_data(
+        &c.request(json!({"id": 6, "type": "step", "data": {"action": vec![0.5; 36]}}))
+            .await,
+        "step",
+    );
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_thousand_compartment_ros2_batch_is_admitted_with_its_banded_jacobian() {
+    // Once refused for its indivisible step (a dense Jacobian of 8,000 unknowns); the banded
+    // Jacobian makes one step a few milliseconds and a few megabytes per environment.
+    let scene = inline_arm(1000, "ros2", 25);
     let server = TestServer::default().await;
     let mut c = server.connect().await;
-    let scene = inline_arm(1000, "ros2", 25);
     let reply = c
         .request(json!({"id": 1, "type": "make", "data": {"scene": scene, "count": 3}}))
         .await;
-    let msg = err_code(&reply, "over_budget");
-    assert!(msg.contains("integrator step"), "{msg}");
+    let spec = ok_data(&reply, "make")["spec"].clone();
+    ok_data(
+        &c.request(json!({"id": 2, "type": "reset", "data": {"seed": 5}}))
+            .await,
+        "reset",
+    );
+    let n = common::action_len(&spec);
+    let actions = vec![vec![0.5; n]; 3];
+    let reply = c
+        .request(json!({"id": 3, "type": "step", "data": {"actions": actions}}))
+        .await;
+    ok_data(&reply, "step");
     server.shutdown().await;
 }
 
