@@ -1,19 +1,28 @@
 //! Run time against error.
 //!
-//! For each scene, a fixed sequence of random actions (ChaCha8, seeded) is run with every
-//! integrator over a sweep of steps (fixed-step methods: steps per action, the action lasting
-//! 5 time units as in 2006) or tolerances (`dopri5`: `rtol`, with `atol = rtol / 1000`). The
-//! error of a run is measured against a reference at every action boundary, over the
-//! positions of all arm nodes (the base pair placed from `θ`): the RMS and the maximum of the
-//! node distances. The reference is `dopri5` at a very tight tolerance; its own error is
-//! bounded by tightening the tolerance tenfold at a time: the table shows how far each level
-//! moves from the next tighter one. (RK4 with thousands of steps per action is no reference
+//! For each scene, several fixed sequences of random actions (ChaCha8, one seed each) are run
+//! with every integrator over a sweep of steps (fixed-step methods: steps per action, the
+//! action lasting 5 time units as in 2006) or tolerances (`dopri5`: `rtol`, with
+//! `atol = rtol / 1000`). The error of a run is measured against a reference run of the same
+//! sequence at every action boundary, over the positions of all arm nodes (the base pair
+//! placed from `θ`): the RMS and the maximum of the node distances. A configuration's error is
+//! the mean of its sequences' RMS errors, with the worst sequence's beside it: one sequence
+//! alone can flatter or wrong a schedule. The reference is `dopri5` at a very tight tolerance;
+//! its own error is bounded by tightening the tolerance tenfold at a time: the table shows how
+//! far each level moves from the next tighter one (the worst sequence).
+//!
+//! Cost is reported as derivative evaluations per action and as the calling thread's CPU
+//! time, not wall time (which counts the time other work holds the CPU), the best of
+//! interleaved rounds (every configuration once per round). The "fastest as accurate" pick
+//! goes by evaluations, which do not move with load at all: on a shared machine even CPU
+//! time moves by tens of percent between runs (caches and cores are shared), enough to flip
+//! a pick between schedules a few percent apart. (RK4 with thousands of steps per action is no reference
 //! here: the repulsion force jumps at `T_r`, and a fixed step crosses such a jump with a
 //! first-order error, while the error control shortens the steps around it.)
 
 use std::io::Write;
 use std::path::Path;
-use std::time::Instant;
+use std::time::Duration;
 
 use octopus_sim::math::Vec2;
 use octopus_sim::scene::IntegratorKind;
@@ -30,22 +39,23 @@ pub struct AccuracyArgs {
     pub scenes: Vec<String>,
     /// Actions in the sequence (default: 60).
     pub actions: usize,
-    /// Seed of the action sequence (default: 2006).
-    pub seed: u64,
+    /// Seeds of the action sequences, one sequence each (default: 2006 to 2011). The RK4
+    /// order study uses the first.
+    pub seeds: Vec<u64>,
     /// Relative tolerances of the reference `dopri5` (`atol = rtol / 1000`), loose to tight;
     /// the tightest is the reference and the others show how it converges (default: 1e-9,
     /// 1e-10, 1e-11).
     pub reference: Vec<f64>,
     /// RK4 steps per action (default: 5, 10, 25, 50, 100, 200, 400).
     pub rk4: Vec<u32>,
-    /// Symplectic Euler steps per action (default: 25 to 3200, doubling).
+    /// Symplectic Euler steps per action (default: 25, 50, 75, then 100 to 3200, doubling).
     pub symplectic_euler: Vec<u32>,
     /// ROS2 steps per action (default: 5, 10, 25, 50, 100).
     pub ros2: Vec<u32>,
     /// `dopri5` relative tolerances (default: 1e-2 to 1e-9, by decades).
     pub dopri5: Vec<f64>,
-    /// Timed runs per configuration, the best counting (default: 3; one when a run takes over
-    /// a second).
+    /// Timed rounds, each running every configuration on every sequence in turn; a sequence
+    /// counts its least CPU time (default: 3; one when a run takes over a second).
     pub repeats: usize,
     /// Also measure RK4's order on the `food` arm with the non-smooth terms switched on and
     /// off (default: true).
@@ -61,10 +71,10 @@ impl Default for AccuracyArgs {
                 .map(String::from)
                 .to_vec(),
             actions: 60,
-            seed: 2006,
+            seeds: (2006..2012).collect(),
             reference: vec![1e-9, 1e-10, 1e-11],
             rk4: vec![5, 10, 25, 50, 100, 200, 400],
-            symplectic_euler: vec![25, 50, 100, 200, 400, 800, 1600, 3200],
+            symplectic_euler: vec![25, 50, 75, 100, 200, 400, 800, 1600, 3200],
             ros2: vec![5, 10, 25, 50, 100],
             dopri5: vec![1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9],
             repeats: 3,
@@ -80,6 +90,7 @@ impl AccuracyArgs {
         AccuracyArgs {
             scenes: vec!["food".into(), "legacy-food".into()],
             actions: 10,
+            seeds: vec![2006, 2007],
             reference: vec![1e-8, 1e-9],
             rk4: vec![10, 25, 50],
             symplectic_euler: vec![100, 200],
@@ -101,14 +112,19 @@ pub struct AccuracyRow {
     pub method: IntegratorKind,
     /// Steps per action (fixed-step methods) or `rtol` (`dopri5`).
     pub setting: f64,
-    /// Wall time per action (seconds, best run).
+    /// CPU time per action (seconds; each sequence's best run, over all sequences).
     pub seconds_per_action: f64,
-    /// Derivative evaluations per action.
+    /// Derivative evaluations per action, over all sequences.
     pub evaluations_per_action: f64,
-    /// RMS node position error over all action boundaries (infinite when the run diverged).
+    /// Mean over the sequences of the RMS node position error over all action boundaries
+    /// (infinite when a run diverged).
     pub rms: f64,
-    /// Largest node position error.
+    /// The largest of the sequences' RMS errors.
+    pub worst_rms: f64,
+    /// Largest node position error over all sequences.
     pub max: f64,
+    /// Each sequence's RMS error, in the order of [`AccuracyArgs::seeds`].
+    pub rms_by_sequence: Vec<f64>,
 }
 
 /// What one scene's sweep found.
@@ -116,14 +132,17 @@ pub struct AccuracyRow {
 pub struct SceneSummary {
     /// Scene name.
     pub scene: String,
-    /// How far each reference level is from the next tighter one: `(rtol, RMS, max)`.
+    /// How far each reference level is from the next tighter one, on the worst sequence:
+    /// `(rtol, RMS, max)`.
     pub reference: Vec<(f64, f64, f64)>,
     /// RK4's observed order: the slope of log error against log step over its three finest
     /// steps.
     pub rk4_order: f64,
     /// The 2006 default (RK4, 25 steps of 0.2).
     pub default: AccuracyRow,
-    /// The fastest configuration whose RMS error is no larger than the default's.
+    /// The configuration with the fewest derivative evaluations per action (then the least
+    /// CPU time) whose mean and worst-sequence RMS errors are no larger than the default's;
+    /// the default itself unless one needs fewer evaluations than it.
     pub fastest: AccuracyRow,
 }
 
@@ -149,12 +168,20 @@ pub struct AccuracyReport {
     pub orders: Vec<OrderRow>,
 }
 
-/// Node positions at every action boundary, or `None` when the run diverged; also the wall
+/// Node positions at every action boundary, or `None` when the run diverged; also the CPU
 /// time and the derivative evaluations.
 struct Run {
     boundaries: Option<Vec<Vec<Vec2>>>,
     seconds: f64,
     evaluations: u64,
+}
+
+/// CPU time the calling thread has used: unlike wall time, it does not count the time other
+/// processes hold the CPU.
+fn thread_cpu() -> Duration {
+    use nix::time::{clock_gettime, ClockId};
+    let t = clock_gettime(ClockId::CLOCK_THREAD_CPUTIME_ID).expect("a thread CPU clock");
+    Duration::from(t)
 }
 
 fn configured(base: &Scene, method: IntegratorKind, setting: f64) -> Scene {
@@ -188,13 +215,13 @@ fn run(scene: &Scene, actions: &[Vec<f64>], keep: bool) -> Result<Run, BenchErro
     let mut env = env_of(scene.clone())?;
     let mut boundaries = Vec::with_capacity(if keep { actions.len() } else { 0 });
     let mut states = Vec::with_capacity(actions.len());
-    let t = Instant::now();
+    let t = thread_cpu();
     for a in actions {
         let out = env.step(a).expect("an endless episode steps");
         if out.info.reason == Some(EndReason::Diverged) {
             return Ok(Run {
                 boundaries: None,
-                seconds: t.elapsed().as_secs_f64(),
+                seconds: (thread_cpu() - t).as_secs_f64(),
                 evaluations: 0,
             });
         }
@@ -202,7 +229,7 @@ fn run(scene: &Scene, actions: &[Vec<f64>], keep: bool) -> Result<Run, BenchErro
             states.push(env.observation().to_vec());
         }
     }
-    let seconds = t.elapsed().as_secs_f64();
+    let seconds = (thread_cpu() - t).as_secs_f64();
     // Positions are taken after the timed loop, from the saved states.
     let mut probe = env_of(scene.clone())?;
     for y in states {
@@ -254,70 +281,109 @@ pub fn accuracy(
     if !args.rk4.contains(&25) {
         configs.push((IntegratorKind::Rk4, 25.0));
     }
-    let total = args.scenes.len() * (configs.len() + args.reference.len());
+    let rounds = configs.len() * args.repeats.max(1);
+    let total = args.scenes.len() * (rounds + args.seeds.len() * args.reference.len());
     let bar = progress(total as u64, "accuracy", args.progress);
     let mut rows = Vec::new();
     let mut summaries = Vec::new();
     for name in &args.scenes {
         let base = endless(name)?;
-        let actions = random_actions(args.seed, 3 * base.compartments(), args.actions);
-        // The reference ladder.
-        let mut levels = Vec::new();
-        for &tol in &args.reference {
-            bar.set_message(format!("{name} reference {tol:e}"));
-            let r = run(
-                &configured(&base, IntegratorKind::Dopri5, tol),
-                &actions,
-                true,
-            )?;
-            levels.push((tol, r.boundaries.expect("the reference does not diverge")));
-            bar.inc(1);
-        }
-        let reference = levels.last().expect("a reference level").1.clone();
-        let ladder: Vec<(f64, f64, f64)> = levels
-            .windows(2)
-            .map(|w| {
-                let (rms, max) = distance(&w[0].1, &w[1].1);
-                (w[0].0, rms, max)
-            })
+        let sequences: Vec<Vec<Vec<f64>>> = args
+            .seeds
+            .iter()
+            .map(|&seed| random_actions(seed, 3 * base.compartments(), args.actions))
             .collect();
-        let mut scene_rows = Vec::new();
-        for &(method, setting) in &configs {
-            bar.set_message(format!("{name} {} {setting}", method.name()));
-            let scene = configured(&base, method, setting);
-            let first = run(&scene, &actions, true)?;
-            let mut seconds = first.seconds;
-            if first.seconds < 1.0 {
-                for _ in 1..args.repeats {
-                    seconds = seconds.min(run(&scene, &actions, false)?.seconds);
+        // The reference ladder, per sequence; its spread is reported for the worst sequence.
+        let mut references = Vec::new();
+        let mut ladder: Vec<(f64, f64, f64)> = Vec::new();
+        for actions in &sequences {
+            let mut levels = Vec::new();
+            for &tol in &args.reference {
+                bar.set_message(format!("{name} reference {tol:e}"));
+                let r = run(
+                    &configured(&base, IntegratorKind::Dopri5, tol),
+                    actions,
+                    true,
+                )?;
+                levels.push((tol, r.boundaries.expect("the reference does not diverge")));
+                bar.inc(1);
+            }
+            for (k, w) in levels.windows(2).enumerate() {
+                let (rms, max) = distance(&w[0].1, &w[1].1);
+                match ladder.get_mut(k) {
+                    Some(l) => (l.1, l.2) = (l.1.max(rms), l.2.max(max)),
+                    None => ladder.push((w[0].0, rms, max)),
                 }
             }
-            let (rms, max) = match &first.boundaries {
-                Some(b) => distance(b, &reference),
-                None => (f64::INFINITY, f64::INFINITY),
-            };
+            references.push(levels.pop().expect("a reference level").1);
+        }
+        // Round 0 runs every configuration once on every sequence and keeps its errors;
+        // further rounds only time, interleaved (every configuration once per round, as
+        // A B C A B C), so that a change of the machine's state between configurations
+        // cannot decide which is faster. Each sequence counts its least CPU time.
+        let scenes: Vec<Scene> = configs
+            .iter()
+            .map(|&(method, setting)| configured(&base, method, setting))
+            .collect();
+        let mut scene_rows = Vec::new();
+        let mut best: Vec<Vec<f64>> = Vec::new();
+        for (&(method, setting), scene) in configs.iter().zip(&scenes) {
+            bar.set_message(format!("{name} {} {setting}", method.name()));
+            let (mut evaluations, mut max) = (0u64, 0.0f64);
+            let mut rms_by_sequence = Vec::new();
+            let mut seconds = Vec::new();
+            for (actions, reference) in sequences.iter().zip(&references) {
+                let first = run(scene, actions, true)?;
+                seconds.push(first.seconds);
+                evaluations += first.evaluations;
+                let (rms, m) = match &first.boundaries {
+                    Some(b) => distance(b, reference),
+                    None => (f64::INFINITY, f64::INFINITY),
+                };
+                rms_by_sequence.push(rms);
+                max = max.max(m);
+            }
+            let actions = (args.actions * sequences.len()).max(1) as f64;
             scene_rows.push(AccuracyRow {
                 scene: name.clone(),
                 method,
                 setting,
-                seconds_per_action: seconds / args.actions as f64,
-                evaluations_per_action: first.evaluations as f64 / args.actions as f64,
-                rms,
+                seconds_per_action: 0.0,
+                evaluations_per_action: evaluations as f64 / actions,
+                rms: rms_by_sequence.iter().sum::<f64>() / rms_by_sequence.len().max(1) as f64,
+                worst_rms: rms_by_sequence.iter().fold(0.0, |a: f64, &b| a.max(b)),
                 max,
+                rms_by_sequence,
             });
+            best.push(seconds);
             bar.inc(1);
+        }
+        for round in 1..args.repeats {
+            for ((&(method, setting), scene), best) in configs.iter().zip(&scenes).zip(&mut best) {
+                bar.set_message(format!(
+                    "{name} {} {setting} (round {})",
+                    method.name(),
+                    round + 1
+                ));
+                for (actions, best) in sequences.iter().zip(best.iter_mut()) {
+                    // A run of over a second is timed once: its noise is small beside it.
+                    if *best < 1.0 {
+                        *best = best.min(run(scene, actions, false)?.seconds);
+                    }
+                }
+                bar.inc(1);
+            }
+        }
+        let actions = (args.actions * sequences.len()).max(1) as f64;
+        for (row, best) in scene_rows.iter_mut().zip(&best) {
+            row.seconds_per_action = best.iter().sum::<f64>() / actions;
         }
         let default = scene_rows
             .iter()
             .find(|r| r.method == IntegratorKind::Rk4 && r.setting == 25.0)
             .expect("the default is measured")
             .clone();
-        let fastest = scene_rows
-            .iter()
-            .filter(|r| r.rms <= default.rms)
-            .min_by(|a, b| a.seconds_per_action.total_cmp(&b.seconds_per_action))
-            .unwrap_or(&default)
-            .clone();
+        let fastest = fewest_evaluations_as_accurate(&scene_rows, &default).clone();
         let mut rk: Vec<(f64, f64)> = scene_rows
             .iter()
             .filter(|r| r.method == IntegratorKind::Rk4 && r.rms.is_finite() && r.rms > 0.0)
@@ -348,13 +414,34 @@ pub fn accuracy(
     })
 }
 
+/// The row with the fewest derivative evaluations per action, fewer than `default`'s, whose
+/// mean and worst-sequence errors are no larger than `default`'s (CPU time breaks ties), or
+/// `default`. Evaluations do not move with the machine's load; CPU time does, on a shared
+/// machine by tens of percent between runs, enough to flip a pick between schedules a few
+/// percent apart.
+fn fewest_evaluations_as_accurate<'a>(
+    rows: &'a [AccuracyRow],
+    default: &'a AccuracyRow,
+) -> &'a AccuracyRow {
+    rows.iter()
+        .filter(|r| r.rms <= default.rms && r.worst_rms <= default.worst_rms)
+        .filter(|r| r.evaluations_per_action < default.evaluations_per_action)
+        .min_by(|a, b| {
+            a.evaluations_per_action
+                .total_cmp(&b.evaluations_per_action)
+                .then(a.seconds_per_action.total_cmp(&b.seconds_per_action))
+        })
+        .unwrap_or(default)
+}
+
 /// RK4's observed order on the `food` arm: as built, and with the force terms that are not
 /// smooth switched off (repulsion, whose force jumps at `T_r`) or swapped in (the legacy
 /// square-root pressure, which is not Lipschitz at the desired area).
 fn order_study(args: &AccuracyArgs) -> Result<Vec<OrderRow>, BenchError> {
     use octopus_sim::{PressureLaw, Variant};
     let base = endless("food")?;
-    let actions = random_actions(args.seed, 3 * base.compartments(), args.actions);
+    let seed = args.seeds.first().copied().unwrap_or(2006);
+    let actions = random_actions(seed, 3 * base.compartments(), args.actions);
     let case = |variant: Variant, repulsion: bool, sqrt: bool| {
         let mut s = base.clone();
         s.variant = variant;
@@ -439,8 +526,12 @@ fn report(
     writeln!(out, "{}", crate::machine())?;
     writeln!(
         out,
-        "run time against error: {} random actions (seed {}), node positions at every action boundary\n",
-        args.actions, args.seed
+        "run time against error: {} sequences of {} random actions (seeds {:?}), node positions at \
+         every action boundary; CPU time of the calling thread, best of {} interleaved rounds\n",
+        args.seeds.len(),
+        args.actions,
+        args.seeds,
+        args.repeats
     )?;
     let cells: Vec<Vec<String>> = rows
         .iter()
@@ -452,6 +543,7 @@ fn report(
                 format!("{:.1}", r.seconds_per_action * 1e6),
                 format!("{:.0}", r.evaluations_per_action),
                 sci(r.rms),
+                sci(r.worst_rms),
                 sci(r.max),
             ]
         })
@@ -462,16 +554,17 @@ fn report(
             "scene",
             "method",
             "steps x h / tolerance",
-            "µs/action",
+            "CPU µs/action",
             "f evals/action",
-            "RMS error",
+            "mean RMS error",
+            "worst sequence RMS",
             "max error",
         ],
         &cells,
     )?;
     writeln!(
         out,
-        "\nreference (dopri5): distance of each tolerance to the next tighter one\n"
+        "\nreference (dopri5): distance of each tolerance to the next tighter one (worst sequence)\n"
     )?;
     let ref_cells: Vec<Vec<String>> = summaries
         .iter()
@@ -495,9 +588,12 @@ fn report(
                 s.scene.clone(),
                 format!("{:.2}", s.rk4_order),
                 sci(s.default.rms),
+                sci(s.default.worst_rms),
                 format!("{:.1}", s.default.seconds_per_action * 1e6),
                 format!("{} {}", s.fastest.method.name(), setting_text(&s.fastest)),
                 sci(s.fastest.rms),
+                sci(s.fastest.worst_rms),
+                format!("{:.0}", s.fastest.evaluations_per_action),
                 format!("{:.1}", s.fastest.seconds_per_action * 1e6),
                 format!(
                     "{:.2}",
@@ -511,15 +607,31 @@ fn report(
         &[
             "scene",
             "RK4 order",
-            "default RMS",
-            "default µs/action",
-            "fastest as accurate",
-            "its RMS",
-            "its µs/action",
+            "default mean RMS",
+            "default worst",
+            "default CPU µs/action",
+            "fewest evaluations as accurate (mean and worst)",
+            "its mean RMS",
+            "its worst",
+            "its f evals/action",
+            "its CPU µs/action",
             "speed-up",
         ],
         &sum_cells,
     )?;
+    writeln!(out, "\nthe default's RMS error on each sequence\n")?;
+    let mut header = vec!["scene".to_string()];
+    header.extend(args.seeds.iter().map(|s| format!("seed {s}")));
+    let cells: Vec<Vec<String>> = summaries
+        .iter()
+        .map(|s| {
+            let mut r = vec![s.scene.clone()];
+            r.extend(s.default.rms_by_sequence.iter().map(|&e| sci(e)));
+            r
+        })
+        .collect();
+    let header: Vec<&str> = header.iter().map(String::as_str).collect();
+    write_table(out, &header, &cells)?;
     if !orders.is_empty() {
         writeln!(
             out,
@@ -546,9 +658,10 @@ fn report(
             "scene",
             "method",
             "setting",
-            "us_per_action",
+            "cpu_us_per_action",
             "evals_per_action",
-            "rms",
+            "mean_rms",
+            "worst_rms",
             "max",
         ],
         &rows
@@ -561,6 +674,7 @@ fn report(
                     format!("{:.3}", r.seconds_per_action * 1e6),
                     format!("{:.1}", r.evaluations_per_action),
                     format!("{:e}", r.rms),
+                    format!("{:e}", r.worst_rms),
                     format!("{:e}", r.max),
                 ]
             })
@@ -587,7 +701,59 @@ fn report(
         &out_dir.join("accuracy.svg"),
         &panels,
         2,
-        ("µs per action", "RMS node position error"),
+        ("CPU µs per action", "mean RMS node position error"),
     )?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(
+        method: IntegratorKind,
+        evaluations: f64,
+        cpu_us: f64,
+        rms: f64,
+        worst: f64,
+    ) -> AccuracyRow {
+        AccuracyRow {
+            scene: "food".into(),
+            method,
+            setting: evaluations,
+            seconds_per_action: cpu_us * 1e-6,
+            evaluations_per_action: evaluations,
+            rms,
+            worst_rms: worst,
+            max: worst,
+            rms_by_sequence: vec![rms, worst],
+        }
+    }
+
+    #[test]
+    fn the_pick_needs_fewer_evaluations_and_both_errors_no_larger() {
+        use IntegratorKind::{Dopri5, Rk4, SymplecticEuler};
+        let default = row(Rk4, 100.0, 100.0, 1e-2, 2e-2);
+        let mut rows = vec![
+            default.clone(),
+            // Faster by CPU time at equal evaluations: a tie in evaluations is no win.
+            row(SymplecticEuler, 100.0, 50.0, 5e-3, 1e-2),
+            // Fewer evaluations and a better mean, but a worse worst sequence.
+            row(SymplecticEuler, 50.0, 40.0, 5e-3, 3e-2),
+            // Fewer evaluations, as accurate, slow by CPU time (a loaded moment).
+            row(SymplecticEuler, 75.0, 120.0, 1e-2, 2e-2),
+        ];
+        let pick = fewest_evaluations_as_accurate(&rows, &default);
+        assert_eq!(
+            (pick.method, pick.evaluations_per_action),
+            (SymplecticEuler, 75.0)
+        );
+        // Fewer evaluations still wins over more, whatever the CPU times.
+        rows.push(row(Dopri5, 60.0, 500.0, 9e-3, 1e-2));
+        let pick = fewest_evaluations_as_accurate(&rows, &default);
+        assert_eq!(pick.method, Dopri5);
+        // Nothing cheaper is as accurate: the default stays.
+        let pick = fewest_evaluations_as_accurate(&rows[..3], &default);
+        assert_eq!(pick, &default);
+    }
 }

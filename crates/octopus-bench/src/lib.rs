@@ -8,9 +8,9 @@
 //! # Layout
 //! - [`speed()`]: actions per second of the built-in scenes and of generated arms, and the fitted
 //!   exponent of cost against compartments.
-//! - [`accuracy()`]: run time against error for every integrator over a sweep of steps or
-//!   tolerances, against a converged reference; RK4's observed order; the fastest
-//!   configuration as accurate as the 2006 default.
+//! - [`accuracy()`]: cost against error for every integrator over a sweep of steps or
+//!   tolerances, on several action sequences, against a converged reference; RK4's observed
+//!   order; the configuration with the fewest evaluations as accurate as the 2006 default.
 //! - [`stability()`]: the largest stable step of each integrator on each scene, the arm's
 //!   resonance, and long adversarial episodes.
 //!
