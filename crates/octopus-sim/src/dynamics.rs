@@ -9,9 +9,11 @@
 //! [`Dynamics::unpruned`] assembles every term, gravity and buoyancy apart, and repulsion over
 //! all pairs, evaluated one item at a time: the reference the fast path is tested against.
 
+mod sparsity;
+
 use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
-use crate::integrators::OdeSystem;
+use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem, Sparsity};
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
@@ -22,7 +24,11 @@ use crate::scene::{Scene, TaskSpec};
 pub struct Dynamics {
     /// Index layout.
     pub layout: Layout,
-    /// Particle scratch arrays.
+    /// Particle scratch arrays of the reference terms ([`compute_forces`]); [`load`] places a
+    /// state in them. The compiled kernels keep arrays of their own and read only `active`.
+    ///
+    /// [`compute_forces`]: Dynamics::compute_forces
+    /// [`load`]: Dynamics::load
     pub bodies: Bodies,
     /// Force terms the scene needs, in application order. They describe the assembly and are
     /// what [`compute_forces`](Dynamics::compute_forces) evaluates; [`derivative`] uses the
@@ -37,6 +43,8 @@ pub struct Dynamics {
     pub activation: Vec<f64>,
     slots: Vec<usize>,
     kernel: Option<ArmKernel>,
+    /// The coordinates of the state vector: `θ`, and `(x, y)` of every slot.
+    runs: [CoordinateRun; 2],
 }
 
 /// Which terms a model is assembled with.
@@ -239,6 +247,59 @@ impl Dynamics {
             activation: vec![0.0; 3 * c],
             slots: layout.slot_particles(),
             kernel,
+            runs: [
+                CoordinateRun::block(0, 1, 1),
+                CoordinateRun {
+                    start: 2,
+                    len: 2,
+                    period: 4,
+                    count: (layout.state_len() - 2) / 4,
+                    offset: 2,
+                },
+            ],
+        }
+    }
+
+    /// The compiled kernels, if any.
+    pub(crate) fn kernel(&self) -> Option<&ArmKernel> {
+        self.kernel.as_ref()
+    }
+
+    /// Length of the state in the compiled kernels' own layout, when they are compiled (see
+    /// [`advance`](Dynamics::advance)).
+    pub(crate) fn arrays_len(&self) -> Option<usize> {
+        self.kernel.as_ref().map(ArmKernel::arrays_len)
+    }
+
+    /// Advances `y` through at most `budget` more integrator steps of the action `(h, steps)`
+    /// with `stepper`, with the current activations (see [`Integrator::advance_slice`]). With
+    /// `arrays` (a buffer of [`arrays_len`](Dynamics::arrays_len), for a stepper built for
+    /// that length) the integrator works on the kernels' own layout, copied in and out once
+    /// per slice; it must then update entries one by one (RK4, symplectic Euler), so that
+    /// the result is the same bits as in the observation's layout.
+    pub(crate) fn advance_slice<I: Integrator>(
+        &mut self,
+        stepper: &mut I,
+        y: &mut [f64],
+        arrays: Option<&mut [f64]>,
+        (h, steps): (f64, u32),
+        progress: &mut ActionProgress,
+        budget: u32,
+    ) -> bool {
+        match (&mut self.kernel, arrays) {
+            (Some(kernel), Some(z)) => {
+                kernel.observed_to_arrays(y, z);
+                kernel.set_activation(&self.activation);
+                let mut sys = Arrays {
+                    kernel,
+                    base: &self.base,
+                    active: &self.bodies.active,
+                };
+                let done = stepper.advance_slice(&mut sys, z, h, steps, progress, budget);
+                sys.kernel.arrays_to_observed(z, y);
+                done
+            }
+            _ => stepper.advance_slice(self, y, h, steps, progress, budget),
         }
     }
 
@@ -279,9 +340,18 @@ impl OdeSystem for Dynamics {
         }
     }
 
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+        Some(&self.runs)
+    }
+
+    /// The arm's structure (see [`Layout::jacobian_sparsity`]).
+    fn jacobian_sparsity(&self) -> Option<Sparsity> {
+        Some(self.layout.jacobian_sparsity())
+    }
+
     fn derivative(&mut self, y: &[f64], dy: &mut [f64]) {
         if let Some(k) = &mut self.kernel {
-            return k.derivative(&self.base, &mut self.bodies, &self.activation, y, dy);
+            return k.derivative(&self.base, &self.bodies.active, &self.activation, y, dy);
         }
         self.load(y);
         self.compute_forces();
@@ -299,6 +369,32 @@ impl OdeSystem for Dynamics {
                 dy[o..o + 4].fill(0.0);
             }
         }
+    }
+}
+
+/// The compiled model on the kernels' own state layout.
+struct Arrays<'a> {
+    kernel: &'a mut ArmKernel,
+    base: &'a Base,
+    active: &'a [bool],
+}
+
+impl OdeSystem for Arrays<'_> {
+    fn dim(&self) -> usize {
+        self.kernel.arrays_len()
+    }
+
+    #[inline]
+    fn velocity_of(&self, i: usize) -> Option<usize> {
+        self.kernel.arrays_velocity_of(i)
+    }
+
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+        Some(self.kernel.arrays_coordinates())
+    }
+
+    fn derivative(&mut self, z: &[f64], dz: &mut [f64]) {
+        self.kernel.derivative_arrays(self.base, self.active, z, dz);
     }
 }
 
@@ -347,6 +443,38 @@ mod tests {
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&da), bits(&db), "{}", scene.name);
             }
+        }
+    }
+
+    /// The coordinate runs the symplectic Euler method updates by blocks name exactly the
+    /// entries `velocity_of` names, in both layouts.
+    #[test]
+    fn coordinate_runs_are_velocity_of() {
+        fn agree(sys: &dyn OdeSystem, what: &str) {
+            let runs = sys.coordinate_runs().expect("runs");
+            for w in runs.windows(2) {
+                let end = w[0].start + (w[0].count - 1) * w[0].period + w[0].len;
+                assert!(end <= w[1].start, "{what}: runs in order");
+            }
+            for i in 0..sys.dim() {
+                let by_run = runs.iter().find_map(|r| r.velocity_of(i));
+                assert_eq!(by_run, sys.velocity_of(i), "{what}: entry {i}");
+            }
+        }
+        for name in ["food", "target"] {
+            let mut d = Dynamics::new(&Scene::builtin(name).unwrap());
+            agree(&d, name);
+            let base = d.base;
+            let active = d.bodies.active.clone();
+            let kernel = d.kernel.as_mut().expect("compiled");
+            agree(
+                &Arrays {
+                    kernel,
+                    base: &base,
+                    active: &active,
+                },
+                name,
+            );
         }
     }
 }

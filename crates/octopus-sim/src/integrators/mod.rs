@@ -8,18 +8,24 @@
 //!   controller, landing exactly on action boundaries;
 //! - [`SymplecticEuler`]: semi-implicit Euler, velocities then positions, fixed step;
 //! - [`Ros2`]: a two-stage L-stable Rosenbrock-W method of order 2 for the stiff muscle and
-//!   pressure springs, fixed step, Jacobian by finite differences at every step.
+//!   pressure springs, fixed step, Jacobian by finite differences at every step (banded for a
+//!   system that declares its [`Sparsity`]).
 
+mod band;
 mod dopri5;
 mod linalg;
 mod rk4;
 mod ros2;
+mod sparsity;
 mod symplectic_euler;
 
 pub use dopri5::{Dopri5, MAX_STEPS as DOPRI5_MAX_STEPS};
 pub use rk4::Rk4;
-pub use ros2::Ros2;
+pub use ros2::{BandShape, Ros2};
+pub use sparsity::Sparsity;
 pub use symplectic_euler::SymplecticEuler;
+// NOTE: defined with the vector updates that read it, below the integrators.
+pub use crate::kernel::vector::CoordinateRun;
 
 use crate::scene::{IntegratorKind, IntegratorSpec};
 
@@ -34,6 +40,20 @@ pub trait OdeSystem {
     /// it; the default says no entry is (and the method is then plain explicit Euler).
     fn velocity_of(&self, i: usize) -> Option<usize> {
         let _ = i;
+        None
+    }
+    /// The entries [`velocity_of`](OdeSystem::velocity_of) names, as runs in increasing order
+    /// (every run ahead of the next, none overlapping), so that the symplectic Euler method
+    /// updates whole blocks at once instead of asking entry by entry. `None` (the default):
+    /// ask entry by entry. Both give the same bits.
+    fn coordinate_runs(&self) -> Option<&[CoordinateRun]> {
+        None
+    }
+    /// Which entries each derivative may depend on, for implicit integrators ([`Ros2`]) to
+    /// build and factor their Jacobian as a band. The default, `None`, declares nothing: the
+    /// Jacobian is then taken as dense (`dim` evaluations and a `dim³` factorisation per step).
+    /// Called once, when an integrator is built for the system.
+    fn jacobian_sparsity(&self) -> Option<Sparsity> {
         None
     }
 }
@@ -112,7 +132,8 @@ pub enum Stepper {
 }
 
 impl Stepper {
-    /// The integrator of `spec` for a state of length `dim`.
+    /// The integrator of `spec` for a state of length `dim`, with no declared structure (ROS2
+    /// takes its Jacobian as dense; see [`Stepper::for_system`]).
     pub fn new(spec: &IntegratorSpec, dim: usize) -> Self {
         match spec.method {
             IntegratorKind::Rk4 => Stepper::Rk4(Rk4::new(dim)),
@@ -122,6 +143,15 @@ impl Stepper {
             }
             IntegratorKind::SymplecticEuler => Stepper::SymplecticEuler(SymplecticEuler::new(dim)),
             IntegratorKind::Ros2 => Stepper::Ros2(Ros2::new(dim)),
+        }
+    }
+
+    /// The integrator of `spec` for `sys` (its state length and, for ROS2, its declared
+    /// structure).
+    pub fn for_system<S: OdeSystem + ?Sized>(spec: &IntegratorSpec, sys: &S) -> Self {
+        match spec.method {
+            IntegratorKind::Ros2 => Stepper::Ros2(Ros2::for_system(sys)),
+            _ => Self::new(spec, sys.dim()),
         }
     }
 

@@ -22,21 +22,27 @@
 //! The kernels are compiled twice, for plain x86-64 and for AVX2, chosen when the processor
 //! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
 
+mod arrays;
+mod compartment;
+pub(crate) mod envs;
 mod ladder;
 mod lanes;
 mod repulsion;
+mod sweep;
+pub(crate) use sweep::Sweep;
 pub(crate) mod vector;
 mod weight;
 
-use crate::bodies::{Bodies, Layout};
+use crate::bodies::Layout;
 use crate::forces::{Base, ForceTerm};
 use crate::math::Vec2;
+use vector::CoordinateRun;
 
 use ladder::Ladder;
 #[cfg(target_arch = "x86_64")]
 use lanes::Avx;
 use lanes::{Lane, V4};
-use repulsion::SweepRepulsion;
+use repulsion::{Scan, SweepRepulsion};
 use weight::Weight;
 
 /// Positions, velocities and accumulated forces of every particle, as padded arrays: upper
@@ -59,11 +65,7 @@ pub(crate) struct Particles {
 
 impl Particles {
     fn new(c: usize, food: usize) -> Self {
-        // Chunks of four read up to index c + 4 of a section (nodes j..j+4 for j <= c, and
-        // compartments i+1..i+5 for i < c).
-        let stride = 4 * (c + 1).div_ceil(4) + 4;
-        // The food section is padded too, for whole chunks of four.
-        let n = 2 * stride + 4 * food.div_ceil(4);
+        let (stride, n) = Self::lengths(c, food);
         let z = vec![0.0; n];
         Particles {
             px: z.clone(),
@@ -76,6 +78,15 @@ impl Particles {
             stride,
             food,
         }
+    }
+
+    /// The section length and the array length for `c` compartments and `food` pieces.
+    pub fn lengths(c: usize, food: usize) -> (usize, usize) {
+        // Chunks of four read up to index c + 4 of a section (nodes j..j+4 for j <= c, and
+        // compartments i+1..i+5 for i < c).
+        let stride = 4 * (c + 1).div_ceil(4) + 4;
+        // The food section is padded too, for whole chunks of four.
+        (stride, 2 * stride + 4 * food.div_ceil(4))
     }
 
     /// Array index of reference particle `i` (`[U_0..U_C, L_0..L_C, food..]`).
@@ -92,12 +103,6 @@ impl Particles {
     pub fn food_range(&self) -> std::ops::Range<usize> {
         2 * self.stride..2 * self.stride + self.food
     }
-
-    /// Array indices of the upper nodes, the lower nodes and the food.
-    pub fn sections(&self) -> [std::ops::Range<usize>; 3] {
-        let s = self.stride;
-        [0..self.c + 1, s..s + self.c + 1, self.food_range()]
-    }
 }
 
 /// The compiled force terms of one scene, in the reference order: pressure, muscles, friction,
@@ -108,6 +113,9 @@ pub(crate) struct ArmKernel {
     inv_mass: Vec<f64>,
     /// `active` of the food, indexed like the arrays.
     active: Vec<bool>,
+    /// `1` where a slot's particle moves by its own dynamics (arm nodes but the base pair,
+    /// uneaten food), `0` at the base pair, eaten food and padding.
+    moving: Vec<f64>,
     ladder: Ladder,
     /// `−k` of the food's friction (isotropic under either law).
     food_friction: Option<f64>,
@@ -115,6 +123,8 @@ pub(crate) struct ArmKernel {
     weight: Option<Weight>,
     /// Run the copy of the kernels compiled for AVX2 (checked once, when compiled).
     avx2: bool,
+    /// The coordinates of the kernel's own state layout (`θ`, then every position array).
+    runs: [CoordinateRun; 2],
 }
 
 impl ArmKernel {
@@ -137,11 +147,24 @@ impl ArmKernel {
         let mut k = ArmKernel {
             inv_mass: padded.iter().map(|m| 1.0 / m).collect(),
             active: vec![true; len],
+            moving: {
+                let mut m = vec![0.0; len];
+                for &i in &slots {
+                    m[i] = 1.0;
+                }
+                m[0] = 0.0;
+                m[p.stride] = 0.0;
+                m
+            },
             ladder: Ladder::new(c),
             food_friction: None,
             repulsion: None,
             weight: None,
             avx2: avx2_available(),
+            runs: [
+                CoordinateRun::block(0, 1, 1),
+                CoordinateRun::block(2, 2 * len, 2 * len),
+            ],
             p,
         };
         // Each stage may appear once, in this order.
@@ -197,12 +220,12 @@ impl ArmKernel {
         Some(k)
     }
 
-    /// Writes `f(y)` into `dy` and the particle positions and velocities into `bodies` (its
-    /// forces are left alone).
+    /// Writes `f(y)` into `dy`; `active` (indexed like the reference's particles) says which
+    /// food has not been eaten.
     pub fn derivative(
         &mut self,
         base: &Base,
-        bodies: &mut Bodies,
+        active: &[bool],
         activation: &[f64],
         y: &[f64],
         dy: &mut [f64],
@@ -213,10 +236,10 @@ impl ArmKernel {
             // compiled with that target feature requires of its caller.
             #[allow(unsafe_code)]
             unsafe {
-                return self.derivative_avx2(base, bodies, activation, y, dy);
+                return self.derivative_avx2(base, active, activation, y, dy);
             }
         }
-        self.evaluate::<V4>(base, bodies, activation, y, dy)
+        self.evaluate::<V4>(base, active, activation, y, dy)
     }
 
     /// Runs the portable kernels even where AVX2 is available (for tests).
@@ -232,25 +255,26 @@ impl ArmKernel {
     unsafe fn derivative_avx2(
         &mut self,
         base: &Base,
-        bodies: &mut Bodies,
+        active: &[bool],
         activation: &[f64],
         y: &[f64],
         dy: &mut [f64],
     ) {
-        self.evaluate::<Avx>(base, bodies, activation, y, dy)
+        self.evaluate::<Avx>(base, active, activation, y, dy)
     }
 
     #[inline(always)]
     fn evaluate<L: Lane>(
         &mut self,
         base: &Base,
-        bodies: &mut Bodies,
+        active: &[bool],
         activation: &[f64],
         y: &[f64],
         dy: &mut [f64],
     ) {
-        self.load::<L>(base, bodies, y);
-        self.forces::<L>(activation);
+        self.load::<L>(base, active, y);
+        self.ladder.set_activation(activation);
+        self.forces::<L>(None);
         let p = &self.p;
         let (u0, l0) = (0, p.stride);
         dy[0] = y[1];
@@ -289,7 +313,7 @@ impl ArmKernel {
 
     /// Places the base from `(θ, ω)` and copies every other particle out of the state.
     #[inline(always)]
-    fn load<L: Lane>(&mut self, base: &Base, bodies: &mut Bodies, y: &[f64]) {
+    fn load<L: Lane>(&mut self, base: &Base, active: &[bool], y: &[f64]) {
         let p = &mut self.p;
         let (c, s) = (p.c, p.stride);
         let [pu, pl, vu, vl] = base.placement(y[0], y[1]);
@@ -323,37 +347,37 @@ impl ArmKernel {
         for (k, q) in yf.chunks_exact(4).enumerate() {
             (p.px[f + k], p.py[f + k], p.vx[f + k], p.vy[f + k]) = (q[0], q[1], q[2], q[3]);
         }
-        // The reference's scratch arrays hold the evaluated state too.
-        let pos: &mut [f64] = bytemuck::cast_slice_mut(&mut bodies.pos);
-        let vel: &mut [f64] = bytemuck::cast_slice_mut(&mut bodies.vel);
-        let mut k = 0;
-        for range in p.sections() {
-            let n = range.len();
-            pairs::<L>(
-                &mut pos[2 * k..2 * (k + n)],
-                &p.px[range.clone()],
-                &p.py[range.clone()],
-            );
-            pairs::<L>(
-                &mut vel[2 * k..2 * (k + n)],
-                &p.vx[range.clone()],
-                &p.vy[range],
-            );
-            k += n;
-        }
-        for (a, b) in self.active[f..]
+        self.take_active(active);
+    }
+
+    /// Copies the food's `active` flags (indexed like the reference's particles); when they
+    /// changed, the neighbour list and the moving slots follow.
+    #[inline(always)]
+    fn take_active(&mut self, active: &[bool]) {
+        let (c, f) = (self.p.c, self.p.food_range());
+        let mut changed = false;
+        for (a, b) in self.active[f.clone()]
             .iter_mut()
-            .zip(&bodies.active[2 * (c + 1)..])
+            .zip(&active[2 * (c + 1)..])
         {
+            changed |= *a != *b;
             *a = *b;
+        }
+        if changed {
+            if let Some(r) = &mut self.repulsion {
+                r.invalidate();
+            }
+            for i in f {
+                self.moving[i] = if self.active[i] { 1.0 } else { 0.0 };
+            }
         }
     }
 
     /// Every compiled term, in the reference order.
     #[inline(always)]
-    fn forces<L: Lane>(&mut self, activation: &[f64]) {
+    fn forces<L: Lane>(&mut self, scan: Option<&Scan<L>>) {
         let p = &mut self.p;
-        self.ladder.run::<L>(p, activation);
+        self.ladder.run::<L>(p);
         // Food: its friction, starting from zero.
         for i in p.food_range() {
             let (vx, vy) = (p.vx[i], p.vy[i]);
@@ -366,7 +390,10 @@ impl ArmKernel {
             };
         }
         if let Some(t) = &mut self.repulsion {
-            t.apply::<L>(p, &self.active);
+            match scan {
+                Some(scan) => t.finish(p, &self.active, scan),
+                None => t.apply::<L>(p, &self.active),
+            }
         }
         if let Some(t) = &self.weight {
             t.apply::<L>(p, &self.active);
@@ -427,20 +454,24 @@ fn write<L: Lane>(d: &mut [f64], from: [&[f64]; 5]) {
     }
 }
 
-/// Writes `(x[i], y[i])` pairs into `out`, four at a time.
-#[inline(always)]
-fn pairs<L: Lane>(out: &mut [f64], x: &[f64], y: &[f64]) {
-    let (groups, rest) = out.as_chunks_mut::<8>();
-    for (g, o) in groups.iter_mut().enumerate() {
-        let (o, _) = o.as_chunks_mut::<4>();
-        let [a, b] = L::interleave(L::load(x, 4 * g), L::load(y, 4 * g));
-        a.put(&mut o[0]);
-        b.put(&mut o[1]);
-    }
-    let first = 4 * groups.len();
-    for (k, o) in rest.chunks_exact_mut(2).enumerate() {
-        (o[0], o[1]) = (x[first + k], y[first + k]);
-    }
+/// Heap bytes an env of `layout` integrated with `stage_vectors` state-length buffers holds for
+/// the compiled kernels beyond what integrating in the observation's layout holds (for the cost
+/// model): the repulsion's sort record and the room of its pair and hit lists, two per-slot
+/// masks, and, when `arrays` (RK4, symplectic Euler), the state in the kernels' layout with the
+/// stages at that length.
+pub(crate) fn extra_heap_bytes(layout: Layout, stage_vectors: u64, arrays: bool) -> u64 {
+    let (_, len) = Particles::lengths(layout.compartments, layout.food);
+    let len = len as u64;
+    let room = (std::mem::size_of::<(usize, usize)>() + std::mem::size_of::<sweep::Hit>()) as u64;
+    let record = 8 * sweep::RECORD as u64 * len + sweep::LIST_ROOM as u64 * room * len;
+    let masks = 8 * 2 * len;
+    let (state, observed) = (2 + 4 * len, layout.state_len() as u64);
+    let extra = if arrays {
+        8 * state + 8 * stage_vectors * state.saturating_sub(observed)
+    } else {
+        0
+    };
+    record + masks + extra
 }
 
 /// True when the processor supports AVX2.
