@@ -17,6 +17,11 @@ Kinds:
   hog          asks for 256 ros2 arms of 1,000 compartments (refused by the memory budget) and
                then the largest ``arm-1000`` batch, and holds it
   recorder     resets in a loop on a recording server (the disk quota's per-session share)
+
+Not in the default mix, for ``HOSTILE_KINDS``:
+
+  remake       makes the 1,000-compartment inline scene over and over on one connection
+  churn        connects, makes ``food`` and leaves, again (a stream of new sessions)
 """
 
 from __future__ import annotations
@@ -229,7 +234,26 @@ async def recorder(host: str, port: int, stop: float, tally: Tally) -> None:
         tally.add("reset recorded" if b"recording_error" not in reply else "reset: recording_error")
 
 
-KIND_FN = {"batch": batch, "heavy": heavy, "leaver": leaver, "slow-reader": slow_reader, "hog": hog, "recorder": recorder}
+async def remake(host: str, port: int, stop: float, tally: Tally) -> None:
+    """One connection that makes a 1,000-compartment inline scene over and over: each is
+    110 KB of JSON to read and an arm to build, units of work that cannot be interrupted."""
+    peer = await Peer.open(host, port)
+    make = make_line({}, "steps_per_action", 1)
+    while time.monotonic() < stop:
+        reply = json.loads(await peer.raw(make))
+        tally.add(f"remake {code_of(reply) or 'made'}")
+
+
+async def churn(host: str, port: int, stop: float, tally: Tally) -> None:
+    """Connect, make ``food``, leave, again: a stream of new sessions with short requests."""
+    while time.monotonic() < stop:
+        peer = await Peer.open(host, port)
+        reply = json.loads(await peer.raw(line({"type": "make", "data": {"scene": "food"}})))
+        tally.add(f"churn {code_of(reply) or 'made'}")
+        peer.close()
+
+
+KIND_FN = {"remake": remake, "churn": churn, "batch": batch, "heavy": heavy, "leaver": leaver, "slow-reader": slow_reader, "hog": hog, "recorder": recorder}
 
 
 async def one(kind: str, host: str, port: int, stop: float, tally: Tally) -> None:

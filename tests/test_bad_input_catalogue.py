@@ -351,10 +351,14 @@ class Bystander:
         """Pings while the caller waits on another connection, so a short idle timeout only
         catches the connection under test."""
         stop = threading.Event()
+        failures: List[BaseException] = []
 
         def ping() -> None:
-            while not stop.wait(0.25):
-                ok(self.conn.request({"type": "hello", "data": {"protocol": 1}}), "hello")
+            try:
+                while not stop.wait(0.25):
+                    ok(self.conn.request({"type": "hello", "data": {"protocol": 1}}), "hello")
+            except BaseException as e:  # noqa: BLE001 - re-raised on the test's thread
+                failures.append(e)
 
         t = threading.Thread(target=ping, daemon=True)
         t.start()
@@ -362,7 +366,13 @@ class Bystander:
             yield
         finally:
             stop.set()
-            t.join(10)
+            # NOTE: wait for the ping in flight to be answered, however long a loaded
+            # machine takes: giving up after a few seconds left the thread reading from
+            # the connection that `check` then steps on, and the replies crossed.
+            t.join(120)
+        assert not t.is_alive(), "the bystander's ping got no reply in 120 s"
+        if failures:
+            raise failures[0]
 
     def check(self, srv: Server) -> None:
         self.seen += [step(self.conn)["observation"], step(self.conn)["observation"]]

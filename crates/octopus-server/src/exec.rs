@@ -904,6 +904,81 @@ mod tests {
         exec.stop();
     }
 
+    /// Work of `units` units of `unit` each (spinning), that logs its tag when done.
+    struct Units3 {
+        unit: Duration,
+        units: u32,
+        tag: usize,
+        log: Arc<Mutex<Vec<usize>>>,
+    }
+
+    impl Work for Units3 {
+        type Output = ();
+        fn slice(&mut self, until: Instant) -> Option<()> {
+            loop {
+                let t = Instant::now();
+                while t.elapsed() < self.unit {
+                    std::hint::spin_loop();
+                }
+                self.units -= 1;
+                if self.units == 0 {
+                    self.log.lock().unwrap().push(self.tag);
+                    return Some(());
+                }
+                if Instant::now() >= until {
+                    return None;
+                }
+            }
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn long_units_never_hold_every_worker() {
+        let exec = Executor::start(2).unwrap();
+        let log = Arc::new(Mutex::new(Vec::new()));
+        // Two sessions with long units (30 ms each, three of them)...
+        let longs: Vec<_> = (0..2)
+            .map(|tag| {
+                let (exec, log) = (exec.clone(), log.clone());
+                tokio::spawn(async move {
+                    let work = Units3 {
+                        unit: Duration::from_millis(30),
+                        units: 3,
+                        tag,
+                        log,
+                    };
+                    exec.run_with(&SessionClock::new(), work, Units::Long).await
+                })
+            })
+            .collect();
+        loop {
+            {
+                let state = exec.shared.lock();
+                assert!(state.long_running < 2, "every worker runs a long unit");
+                if state.long_running == 1 && state.ready_long.len() == 1 {
+                    break;
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        // ...and short work from a session that has used far more CPU than both: least
+        // attained service puts it last, yet the worker kept from long units takes it.
+        let ahead = SessionClock::new();
+        ahead.charge(10_000_000_000);
+        let short = Units3 {
+            unit: Duration::from_micros(50),
+            units: 4,
+            tag: 9,
+            log: log.clone(),
+        };
+        exec.run_with(&ahead, short, Units::Worker).await.unwrap();
+        for l in longs {
+            l.await.unwrap().unwrap();
+        }
+        assert_eq!(log.lock().unwrap()[0], 9, "{:?}", log.lock().unwrap());
+        exec.stop();
+    }
+
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn dropping_the_future_cancels_the_work() {
         let exec = Executor::start(1).unwrap();
