@@ -14,7 +14,8 @@ Kinds:
                step budget admits (halving from 100,000), stepped as fast as the server answers
   leaver       the heavy arm: start a step, leave 0.2 s later, reconnect, again
   slow-reader  pipelines ``get_state`` and never reads (the write timeout drops it), again
-  hog          asks for 256 ros2 arms of 1,000 compartments (refused by the memory budget) and
+  hog          asks for 256 ros2 arms of 1,000 compartments (about 1.1 GB with the banded
+               Jacobian: refused by load.py's 1 GiB --max-memory, not by every budget) and
                then the largest ``arm-1000`` batch, and holds it
   recorder     resets in a loop on a recording server (the disk quota's per-session share)
 

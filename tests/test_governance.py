@@ -88,8 +88,8 @@ def test_a_make_over_the_budget_is_refused_before_anything_is_built(start_server
     with srv.raw() as c:
         ok(hello(c))
         before = rss_bytes(srv)
-        # 256 ros2 arms of 1,000 compartments: a dense Jacobian would be ~250 GB (refused for
-        # its memory, or for its CPU time per integrator step: both are estimates).
+        # 256 ros2 arms of 1,000 compartments: with the banded Jacobian about 1.1 GB, over the
+        # session's 256 MiB (refused for its memory, or for its CPU time: both are estimates).
         reply = c.request({"id": 1, "type": "make", "data": {"scene": arm_scene(1000, "ros2", 1), "count": 256}})
         assert error_code(reply) == "over_budget"
         message = reply["error"]["message"]
