@@ -936,14 +936,15 @@ mod tests {
     async fn long_units_never_hold_every_worker() {
         let exec = Executor::start(2).unwrap();
         let log = Arc::new(Mutex::new(Vec::new()));
-        // Two sessions with long units (30 ms each, three of them)...
+        // Two sessions with long units (30 ms each, more than the test lasts, so the state
+        // looked at below holds however slowly a loaded machine gets there)...
         let longs: Vec<_> = (0..2)
             .map(|tag| {
                 let (exec, log) = (exec.clone(), log.clone());
                 tokio::spawn(async move {
                     let work = Units3 {
                         unit: Duration::from_millis(30),
-                        units: 3,
+                        units: 10_000,
                         tag,
                         log,
                     };
@@ -972,10 +973,15 @@ mod tests {
             log: log.clone(),
         };
         exec.run_with(&ahead, short, Units::Worker).await.unwrap();
+        assert_eq!(
+            *log.lock().unwrap(),
+            vec![9],
+            "done while both long works still run"
+        );
+        // Dropping the long works cancels them.
         for l in longs {
-            l.await.unwrap().unwrap();
+            l.abort();
         }
-        assert_eq!(log.lock().unwrap()[0], 9, "{:?}", log.lock().unwrap());
         exec.stop();
     }
 
