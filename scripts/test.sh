@@ -16,9 +16,6 @@ cargo clippy --workspace --all-targets -- -D warnings
 step "cargo test (workspace)"
 cargo test --workspace
 
-step "panic containment (test-only fault-injection feature, debug build)"
-cargo test -p octopus-server --features fault-injection --test panic
-
 step "fuzz: each cargo-fuzz target for 20 s from the example corpus (docs/FUZZING.md)"
 ./scripts/fuzz.sh --seconds 20
 

@@ -38,11 +38,6 @@
 //! ```
 #![deny(missing_docs)]
 
-// Fault injection exists for tests only; an optimised build with it could
-// end up deployed, so refuse to compile one.
-#[cfg(all(feature = "fault-injection", not(debug_assertions)))]
-compile_error!("the `fault-injection` feature is for debug test builds only");
-
 pub mod batch;
 pub mod budget;
 pub mod command;
@@ -53,7 +48,10 @@ pub mod error;
 pub mod escape;
 pub mod evaluate;
 pub mod exec;
-#[cfg(feature = "fault-injection")]
+// Fault injection exists for tests only (this crate's dev-dependency on itself turns the feature
+// on for test builds). An optimised build with it could end up deployed, so it is compiled into
+// debug builds only: with the feature in a release build it is simply absent.
+#[cfg(all(feature = "fault-injection", debug_assertions))]
 pub mod fault;
 pub mod legacy;
 pub mod limits;

@@ -477,7 +477,7 @@ impl Handler {
                     (Reply::error(e.id, e.error), false)
                 }
                 Ok(Request { id, command }) => {
-                    #[cfg(feature = "fault-injection")]
+                    #[cfg(all(feature = "fault-injection", debug_assertions))]
                     crate::fault::in_task(&command);
                     match self.admit(&command) {
                         Err((e, close)) => {
@@ -682,7 +682,7 @@ async fn execute(
     // carries on. (Nothing the command borrows outlives the request, hence
     // AssertUnwindSafe.)
     let applied = AssertUnwindSafe(async {
-        #[cfg(feature = "fault-injection")]
+        #[cfg(all(feature = "fault-injection", debug_assertions))]
         crate::fault::in_command(&command);
         match eval {
             Some(agent) => agent.execute(command, ctx).await,

@@ -2,8 +2,10 @@
 //! id, that session gets `internal` and is closed, and every other session
 //! goes on with exactly the results it would have had.
 //!
-//! Needs the test-only feature that plants the panics (src/fault.rs):
-//! `cargo test -p octopus-server --features fault-injection --test panic`.
+//! Needs the test-only feature that plants the panics (src/fault.rs), which
+//! test builds turn on (the crate's dev-dependency on itself) and which exists
+//! in debug builds only: `cargo test -p octopus-server --test panic`.
+#![cfg(debug_assertions)]
 
 mod common;
 

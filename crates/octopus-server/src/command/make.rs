@@ -414,7 +414,7 @@ fn inline_scene(map: serde_json::Map<String, Value>) -> Result<Scene, ProtoError
 /// the message says why. For `arm-N` (an arm of N compartments with a target
 /// task) N is checked against the limit before anything is built.
 fn builtin(name: &str, config: &Config) -> Result<Scene, ProtoError> {
-    #[cfg(feature = "fault-injection")]
+    #[cfg(all(feature = "fault-injection", debug_assertions))]
     crate::fault::in_simulation(name);
     crate::limits::check_name("the scene name", name)?;
     let known = config.scenes.known();
