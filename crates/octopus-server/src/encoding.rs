@@ -179,6 +179,17 @@ pub enum Observation {
     Base64(String),
 }
 
+impl Observation {
+    /// About how many values serializing it writes: a base64 string is copied, not
+    /// formatted, so it counts as the floats it holds at the f32 size (the upper bound).
+    pub fn values(&self) -> usize {
+        match self {
+            Observation::Array(values) => values.len(),
+            Observation::Base64(text) => text.len() * 3 / 4 / 4,
+        }
+    }
+}
+
 impl From<Vec<f64>> for Observation {
     fn from(values: Vec<f64>) -> Observation {
         Observation::Array(values)

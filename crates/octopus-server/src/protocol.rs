@@ -962,19 +962,43 @@ impl Reply {
         })
     }
 
-    /// Whether serializing the reply is work worth taking off the connection's task (the
-    /// replies of batches of more than a few environments).
+    /// Whether serializing the reply is work worth taking off the connection's task: the
+    /// replies of batches of more than a few environments, and any reply with more than
+    /// [`Reply::LARGE_VALUES`] numbers or names. A `make` of a 1,000-compartment arm answers
+    /// with a spec of 8,006 observation bounds and names each (about 300 KB, a millisecond or
+    /// two of formatting), and its reset, steps and states carry 8,006 numbers: written on the
+    /// connection's task, that time is taken from every connection the task's thread serves.
     pub fn is_large(&self) -> bool {
         const SMALL_BATCH: usize = 8;
-        match self {
+        let values = match self {
             Reply::Ok(ok) => match &ok.body {
-                ReplyBody::BatchStep(r) => r.rewards.len() > SMALL_BATCH,
-                ReplyBody::BatchReset(r) => r.infos.len() > SMALL_BATCH,
-                ReplyBody::BatchObserve(_) => true,
-                _ => false,
+                ReplyBody::BatchStep(r) if r.rewards.len() > SMALL_BATCH => return true,
+                ReplyBody::BatchReset(r) if r.infos.len() > SMALL_BATCH => return true,
+                ReplyBody::BatchObserve(_) => return true,
+                ReplyBody::Make(r) | ReplyBody::Spec(r) => Self::spec_values(&r.spec),
+                ReplyBody::BatchMake(r) | ReplyBody::BatchSpec(r) => Self::spec_values(&r.spec),
+                ReplyBody::Reset(r) => r.observation.values(),
+                ReplyBody::Step(r) => r.observation.values(),
+                ReplyBody::Observe(r) => r.observation.values(),
+                ReplyBody::EvalStep(r) => r.step.observation.values(),
+                ReplyBody::EvalObserve(r) => r.observation.len(),
+                ReplyBody::GetState(r) => r.state.ode.len() + r.state.activations.len(),
+                _ => 0,
             },
-            Reply::Err(_) => false,
-        }
+            Reply::Err(_) => 0,
+        };
+        values > Self::LARGE_VALUES
+    }
+
+    /// The number of values (numbers, names) above which a reply is serialized off the
+    /// connection's task: about 0.1 ms of formatting, below the cost of sending the work to the
+    /// executor and back (the built-in scenes' replies stay on the task).
+    pub const LARGE_VALUES: usize = 2_000;
+
+    /// The numbers and names a spec's serialization writes: per component of each space a
+    /// lower and an upper bound and a name.
+    fn spec_values(spec: &EnvSpec) -> usize {
+        3 * (spec.observation_space.low.len() + spec.action_space.low.len())
     }
 
     /// Serializes the reply as one line without the terminating `\n`.
