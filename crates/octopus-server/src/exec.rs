@@ -16,6 +16,9 @@
 //! A cheap request does not pay for a hand-off between threads: when a CPU slot is free and
 //! nobody who has used less is waiting, [`Executor::run`] runs the first slice right on the
 //! calling task (the connection's), which is how a single-environment step is usually served.
+//! A light request (one that ends within about a slice, [`Units::Inline`]) runs there even
+//! when every slot is busy, beside the queue, up to one per CPU slot at a time, so it never
+//! waits for someone's heavy work (see [`Executor::try_inline`]).
 //!
 //! Cancelling is dropping: when the future of [`Executor::run`] is dropped (the client went
 //! away, the server is stopping) the work is marked cancelled and a worker drops it before its
@@ -118,7 +121,9 @@ pub const LONG_UNIT: Duration = Duration::from_millis(2);
 /// which decides where it may run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Units {
-    /// At most [`INLINE_UNIT`]: the first slice may run on the caller's task.
+    /// At most [`INLINE_UNIT`]: the first slice may run on the caller's task, beside the
+    /// queue if need be. Requests are classed with [`Units::of_request`], so this is work
+    /// that ends within about one slice.
     Inline,
     /// At most [`LONG_UNIT`]: on the workers.
     Worker,
@@ -131,6 +136,21 @@ pub enum Units {
 }
 
 impl Units {
+    /// The class of a request whose units are estimated at `unit_ns` and whose whole work
+    /// at `total_ns`: [`Units::Inline`] only if it can also end within about one slice.
+    ///
+    /// Starting a request that needs many slices on the reactor gains it nothing (its end is
+    /// decided by the slices that follow on the workers) and costs every connection the
+    /// thread serves: with 8 clients each starting a heavy step on a new connection several
+    /// times a second, the reactor threads ran those first slices back to back for up to
+    /// 19 ms (perf, scripts/hostile.py `leaver`), and a light step waited behind them.
+    pub fn of_request(unit_ns: f64, total_ns: f64) -> Units {
+        match Units::of_unit_ns(unit_ns) {
+            Units::Inline if total_ns > SLICE.as_nanos() as f64 => Units::Worker,
+            units => units,
+        }
+    }
+
     /// The class of work whose units are estimated at `unit_ns`.
     pub fn of_unit_ns(unit_ns: f64) -> Units {
         if unit_ns <= INLINE_UNIT.as_nanos() as f64 {
@@ -248,17 +268,15 @@ impl Ord for Queued {
 #[derive(Default)]
 struct State {
     free_slots: usize,
-    /// Inline slices a session that is behind may still run while every CPU slot is busy
-    /// (see [`Executor::try_inline`]).
-    free_behind: usize,
+    /// Inline slices of light requests that may still run beside the queue while every CPU
+    /// slot is busy (see [`Executor::try_inline`]).
+    free_beside: usize,
     ready: BinaryHeap<Reverse<Queued>>,
     /// Work with [`Units::Long`], waiting for a slot it may take.
     ready_long: BinaryHeap<Reverse<Queued>>,
     /// Slots running long units now, and how many may ([`Units::Long`]).
     long_running: usize,
     long_cap: usize,
-    /// What each worker runs: the key its slice was dispatched at, and since when.
-    running: Vec<Option<(u64, Instant)>>,
     /// The queue's "now" in CPU time: never less than a key dispatched or the least key
     /// waiting (see [`State::advance`]).
     virtual_now: u64,
@@ -267,28 +285,6 @@ struct State {
 }
 
 impl State {
-    /// Whether a session at `key` has used less than every slice running on the workers,
-    /// counting what each has used since it was dispatched: a session least attained
-    /// service would let preempt them all, had slices been preemptible.
-    ///
-    /// Now alone is too coarse for this when the running units are long: it moves when a
-    /// slice ends, and a light session that steps often can use up its credit while a
-    /// 30 ms unit runs and then wait for that unit to end.
-    fn behind_the_running(&self, key: u64) -> bool {
-        let now = Instant::now();
-        let least = self
-            .running
-            .iter()
-            .flatten()
-            .map(|(k, since)| {
-                let ran = now.saturating_duration_since(*since).as_nanos() as u64;
-                k.saturating_add(ran)
-            })
-            .min()
-            .unwrap_or(self.virtual_now);
-        key < least.max(self.virtual_now)
-    }
-
     /// Moves the queue's now up to the least key waiting.
     ///
     /// New sessions enter at now. If now only followed the keys dispatched, a stream of new
@@ -307,6 +303,18 @@ impl State {
     fn least_waiting(&self) -> Option<u64> {
         let short = self.ready.peek().map(|Reverse(q)| q.key);
         let long = self.ready_long.peek().map(|Reverse(q)| q.key);
+        short.into_iter().chain(long).min()
+    }
+
+    /// The least key of the work waiting that a slot could take now (long units only while
+    /// fewer than `long_cap` slots run them): what a free slot would run next.
+    fn least_runnable(&self) -> Option<u64> {
+        let short = self.ready.peek().map(|Reverse(q)| q.key);
+        let long = self
+            .ready_long
+            .peek()
+            .filter(|_| self.long_running < self.long_cap)
+            .map(|Reverse(q)| q.key);
         short.into_iter().chain(long).min()
     }
 
@@ -374,18 +382,18 @@ impl std::fmt::Debug for Executor {
 }
 
 /// Returns the CPU slot taken for inline work (and wakes a worker if work is waiting).
-/// An inline slice's hold on a CPU slot (`behind: false`) or on the allowance of sessions
-/// that are behind (`behind: true`); given back on drop.
+/// An inline slice's hold on a CPU slot (`beside: false`) or on the allowance of light
+/// requests beside the queue (`beside: true`); given back on drop.
 struct SlotGuard<'a> {
     shared: &'a Shared,
-    behind: bool,
+    beside: bool,
 }
 
 impl Drop for SlotGuard<'_> {
     fn drop(&mut self) {
         let mut state = self.shared.lock();
-        if self.behind {
-            state.free_behind += 1;
+        if self.beside {
+            state.free_beside += 1;
         } else {
             state.free_slots += 1;
             if state.has_waiting() {
@@ -411,8 +419,7 @@ impl Executor {
         let shared = Arc::new(Shared {
             state: Mutex::new(State {
                 free_slots: threads,
-                free_behind: threads,
-                running: vec![None; threads],
+                free_beside: threads,
                 long_cap: threads.saturating_sub(1).max(1),
                 ..State::default()
             }),
@@ -427,7 +434,7 @@ impl Executor {
                 .name(format!("octopus-sim-{i}"))
                 .spawn(move || {
                     lower_priority(WORKER_NICE);
-                    worker(&shared, i)
+                    worker(&shared)
                 })?;
         }
         Ok(Executor { shared })
@@ -483,6 +490,9 @@ impl Executor {
         } else {
             None
         };
+        // Light work is what did not get its slice here for want of room (work that had its
+        // slice and did not end in it was not light after all).
+        let light = units == Units::Inline && slot.is_none();
         if let Some(slot) = slot {
             let out = self.run_slice(clock, || work.slice(Instant::now() + SLICE));
             drop(slot);
@@ -504,6 +514,7 @@ impl Executor {
                 reply: Some(tx),
             }),
             units == Units::Long,
+            light,
         );
         rx.await.map_err(|_| ExecError::Stopped)
     }
@@ -526,30 +537,36 @@ impl Executor {
         clock.place(floor)
     }
 
-    /// A slot for a first slice on the caller's thread, if this session is first in line.
+    /// A slot for a first slice on the caller's thread: a free CPU slot if this session is
+    /// first in line, or else, for light work, one of the allowances beside the queue.
     ///
-    /// With every CPU slot busy, a session that is *behind* (it has used less than the work
-    /// now running, which is what a client that steps now and then is) may still run its
-    /// first slice here, up to one such slice per CPU slot at a time, whoever waits in the
-    /// queue: least attained service would serve it before the running work anyway, and it
-    /// runs beside the queue rather than taking a slot from it. Running it at once saves
-    /// the wait for a running slice to end and two thread hand-offs, which under load were
-    /// most of a light step's latency; and it must not wait behind another session that is
-    /// as far behind but whose next unit is long (a big scene's `make` is one unit of tens
-    /// of milliseconds: an honest step that queued behind it waited that long). The cost
-    /// is bounded: the machine briefly runs up to twice `--sim-threads` slices, each at
-    /// most about [`SLICE`] of work whose units are at most [`INLINE_UNIT`].
+    /// Light work ([`Units::Inline`]: a request that can end within about one slice, see
+    /// [`Units::of_request`]) runs here at once while every CPU slot is busy, whoever waits,
+    /// up to one such slice per CPU slot at a time. Queued, it would wait for a running slice
+    /// to end, a worker to wake and the OS to run it beside someone's heavy work: under load
+    /// that was most of a light step's latency, and the order least attained service gives
+    /// did not save it. A client that reconnects for every heavy request enters as a new
+    /// session, with no service attained; a client that steps a small arm all the time has
+    /// attained more, so it queued behind the first slices of every newcomer (measured with
+    /// 8 `leaver`s of scripts/hostile.py: an honest step's p99 went from 1 ms to 20 ms, and
+    /// to 2.5–4 ms with light work beside the queue). The cost is bounded: the machine
+    /// briefly runs up to twice `--sim-threads` slices, the extra ones light requests of at
+    /// most about [`SLICE`]; heavy requests (and the rest of any request that did not end
+    /// in its slice) are served in least-attained-service order on the workers.
     fn try_inline(&self, key: u64) -> Option<SlotGuard<'_>> {
         let mut state = self.shared.lock();
         if state.stopping {
             return None;
         }
-        let first_in_line = state.least_waiting().is_none_or(|least| least >= key);
-        let behind = if state.free_slots > 0 && first_in_line {
+        // NOTE: long work held back by `long_cap` does not count: it cannot take the free
+        // slot, and a light step that queued behind it waited for a worker to wake (under
+        // load, the OS's time slice of someone else's heavy work) for a slot that was free.
+        let first_in_line = state.least_runnable().is_none_or(|least| least >= key);
+        let beside = if state.free_slots > 0 && first_in_line {
             state.free_slots -= 1;
             false
-        } else if state.free_slots == 0 && state.free_behind > 0 && state.behind_the_running(key) {
-            state.free_behind -= 1;
+        } else if state.free_beside > 0 {
+            state.free_beside -= 1;
             true
         } else {
             return None;
@@ -557,7 +574,7 @@ impl Executor {
         state.virtual_now = state.virtual_now.max(key);
         Some(SlotGuard {
             shared: &self.shared,
-            behind,
+            beside,
         })
     }
 
@@ -567,9 +584,22 @@ impl Executor {
         cancelled: Arc<AtomicBool>,
         task: Box<dyn Task>,
         long: bool,
+        light: bool,
     ) {
         let mut state = self.shared.lock();
-        push(&mut state, clock, cancelled, task, long);
+        // Light work that found no room beside the queue enters at most a slice after the
+        // queue's now, as a newcomer would: what its session was served beside the queue is
+        // charged to its clock, and a client that steps a small arm all the time would
+        // otherwise be far ahead of now and wait behind every heavy session's slices until
+        // they caught up (measured: 2 s, once, among 21,000 steps of 1 ms).
+        let key = if light {
+            clock
+                .used_ns()
+                .min(state.virtual_now.saturating_add(SLICE.as_nanos() as u64))
+        } else {
+            clock.used_ns()
+        };
+        push(&mut state, key, clock, cancelled, task, long);
         self.shared.wake.notify_one();
     }
 
@@ -587,6 +617,7 @@ impl Executor {
 
 fn push(
     state: &mut State,
+    key: u64,
     clock: Arc<SessionClock>,
     cancelled: Arc<AtomicBool>,
     task: Box<dyn Task>,
@@ -594,7 +625,7 @@ fn push(
 ) {
     state.seq += 1;
     let queued = Queued {
-        key: clock.used_ns(),
+        key,
         seq: state.seq,
         long,
         clock,
@@ -609,7 +640,7 @@ fn push(
     state.advance();
 }
 
-fn worker(shared: &Shared, me: usize) {
+fn worker(shared: &Shared) {
     loop {
         let mut queued = {
             let mut state = shared.lock();
@@ -622,7 +653,6 @@ fn worker(shared: &Shared, me: usize) {
                         state.free_slots -= 1;
                         state.virtual_now = state.virtual_now.max(q.key);
                         state.advance();
-                        state.running[me] = Some((q.key, Instant::now()));
                         break q;
                     }
                 }
@@ -647,7 +677,6 @@ fn worker(shared: &Shared, me: usize) {
         };
         let mut state = shared.lock();
         state.free_slots += 1;
-        state.running[me] = None;
         if queued.long {
             state.long_running -= 1;
         }
@@ -659,7 +688,7 @@ fn worker(shared: &Shared, me: usize) {
                 long,
                 ..
             } = queued;
-            push(&mut state, clock, cancelled, task, long);
+            push(&mut state, clock.used_ns(), clock, cancelled, task, long);
         } else {
             // Dropped outside the lock would be nicer for big environments, but the drop of
             // a finished job is cheap (its output has moved out); a cancelled one is freed
@@ -783,18 +812,9 @@ mod tests {
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-    async fn a_session_that_is_behind_runs_its_first_slice_while_every_slot_is_busy() {
+    async fn light_work_runs_beside_the_queue_while_every_slot_is_busy() {
         let exec = Executor::start(1).unwrap();
         let log = Arc::new(Mutex::new(Vec::new()));
-        // A light session that was served once and went idle.
-        let light = SessionClock::new();
-        let spin = Spin {
-            units: 2,
-            done: 0,
-            tag: 9,
-            log: Arc::default(),
-        };
-        assert_eq!(exec.run(&light, spin).await, Ok(9));
         let hog = SessionClock::new();
         let big = {
             let (exec, hog, log) = (exec.clone(), hog.clone(), log.clone());
@@ -811,12 +831,29 @@ mod tests {
         while hog.used_ns() < 20_000_000 {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
+        // A session that has used far more CPU than the hog (least attained service would
+        // put it after the hog's every slice), with light work, and a newcomer waiting in
+        // the queue ahead of it.
+        let light = SessionClock::new();
+        light.charge(10_000_000_000);
+        let newcomer = {
+            let exec = exec.clone();
+            tokio::spawn(async move {
+                exec.run_with(&SessionClock::new(), WhereAmI, Units::Worker)
+                    .await
+            })
+        };
+        while exec.shared.lock().ready.is_empty() && !newcomer.is_finished() {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
         // The only CPU slot is the hog's, yet the light session's slice runs on this task,
         // not on the worker after the hog's slice.
         let thread = exec.run(&light, WhereAmI).await.unwrap();
         assert!(!thread.starts_with("octopus-sim"), "ran on {thread}");
         assert!(log.lock().unwrap().is_empty(), "the hog was still running");
-        // The hog finishes as usual.
+        // The queued work and the hog finish as usual, on the worker.
+        let queued = newcomer.await.unwrap().unwrap();
+        assert!(queued.starts_with("octopus-sim"), "ran on {queued}");
         assert_eq!(big.await.unwrap(), Ok(0));
         exec.stop();
     }

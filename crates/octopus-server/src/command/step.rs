@@ -49,6 +49,10 @@ struct SingleStep {
 impl SessionWork for SingleStep {
     type Output = ReplyBody;
 
+    fn units(&self, session: &Session) -> crate::exec::Units {
+        crate::exec::Units::of_request(session.unit_ns, session.step_ns)
+    }
+
     fn slice(
         &mut self,
         session: &mut Session,
@@ -172,7 +176,7 @@ impl BatchStepRequest {
         let budget = CpuBudget::new(ctx.config.max_step_time);
         let per_call = integrator_steps_per_call(session.unit_ns);
         let parts = batch.split_for_step(&flat, ctx.sim.executor().slots(), &budget, per_call);
-        let units = crate::exec::Units::of_unit_ns(session.unit_ns);
+        let units = crate::exec::Units::of_request(session.unit_ns, session.step_ns);
         // If this future is dropped (the client left), the parts are cancelled and the
         // session, taken out above, goes with them.
         let outputs = ctx.sim.run_parts(parts, units).await;
