@@ -9,23 +9,20 @@ the first waits for the server's ACK of the previous one, so a server that delay
 stalls such an agent for ~40 ms per step; the server must not depend on the client's socket
 options.
 
-    PYTHONPATH=clients/python python3 scripts/legacy_agent.py --bin target/release/octopus [--rounds 5 --steps 200] [--point]
+    pip install -e clients/python   # once, for octopus_arm.spawn_server
+    python3 scripts/legacy_agent.py --bin target/release/octopus [--rounds 5 --steps 200] [--point]
 
-(with ``PYTHONPATH=clients/python``) starts ``BIN serve`` with a legacy port and times this agent with Nagle on and, interleaved, the
+starts ``BIN serve`` with a legacy port and times this agent with Nagle on and, interleaved, the
 same agent with ``TCP_NODELAY``, printing steps/s per round and the best of each.
 """
 
 from __future__ import annotations
 
 import argparse
-import re
 import socket
 import sys
 import time
 from typing import Callable, List, Optional, Tuple
-
-LEGACY_RE = re.compile(r"legacy listening on (\S+):(\d+)\s*$")
-
 
 def comma(x: float) -> str:
     """A value as a comma-locale agent writes it."""
@@ -112,18 +109,6 @@ def run_steps(
     return time.perf_counter() - began
 
 
-def legacy_address(server) -> Tuple[str, int]:
-    """The legacy port's address from a started server's stdout (its second line)."""
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        for line in server.stdout_lines[1:]:
-            m = LEGACY_RE.search(line)
-            if m:
-                return m.group(1).strip("[]"), int(m.group(2))
-        time.sleep(0.01)
-    raise SystemExit(f"the server printed no 'legacy listening on' line: {server.stdout_lines}")
-
-
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--bin", default="target/release/octopus", help="the octopus binary")
@@ -133,13 +118,18 @@ def main() -> int:
     ap.add_argument("--point", action="store_true",
                     help="write values with a point (for servers without decimal commas)")
     args = ap.parse_args()
-    from octopus_arm import LocalServer  # with PYTHONPATH=clients/python, or installed
+    # Only the benchmark needs the client package (to start the server); the agent above is
+    # the standard library alone, as the agents of 2006 were.
+    from octopus_arm import ServerStartError, spawn_server
 
-    server = LocalServer(
+    server = spawn_server(
         "--legacy-port", "0", "--legacy-scene", args.scene, "--log-level", "warn", binary=args.bin
     )
     try:
-        host, port = legacy_address(server)
+        try:
+            host, port = server.legacy_address()
+        except ServerStartError as e:
+            raise SystemExit(str(e)) from e
         best = {False: 0.0, True: 0.0}
         for r in range(args.rounds):
             for nodelay in (False, True):

@@ -15,7 +15,7 @@ import importlib.util
 from typing import List, Tuple
 
 from octopus_harness import REPO
-from test_legacy_protocol import JsonSession, legacy_address
+from test_legacy_protocol import JsonSession
 
 # The agent is a script of its own (BENCHMARKS.md runs it); loaded from its file.
 _spec = importlib.util.spec_from_file_location("legacy_agent", REPO / "scripts" / "legacy_agent.py")
@@ -29,7 +29,7 @@ STEPS = 1000
 
 def test_comma_agent_with_one_value_per_write_runs_1000_steps(start_server) -> None:
     srv = start_server("--legacy-port", "0", "--log-level", "warn")
-    host, port = legacy_address(srv)
+    host, port = srv.legacy_address()
     assert comma(0.4375) == "0,4375" and comma(1.0) == "1,0"
 
     agent = CommaAgent(host, port)
@@ -63,7 +63,7 @@ def test_comma_agent_with_one_value_per_write_runs_1000_steps(start_server) -> N
 
 def test_the_server_does_not_stall_an_agent_that_keeps_nagle_on(start_server) -> None:
     srv = start_server("--legacy-port", "0", "--log-level", "warn")
-    host, port = legacy_address(srv)
+    host, port = srv.legacy_address()
     best = {False: 0.0, True: 0.0}
     for _ in range(3):
         for nodelay in (False, True):

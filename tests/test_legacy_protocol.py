@@ -15,13 +15,9 @@ import json
 import re
 import socket
 import threading
-import time
 from typing import List, Tuple
 
 import pytest
-
-LEGACY_RE = re.compile(r"legacy listening on (\S+):(\d+)\s*$")
-
 
 class LegacyAgent:
     """A 2006-style agent: commands and numbers, each on its own line."""
@@ -98,19 +94,6 @@ class JsonSession:
         self.sock.close()
 
 
-def legacy_address(server) -> Tuple[str, int]:
-    # The harness returns once the first stdout line is in; the second, written in the same
-    # flush, may still be on its way through the reader thread.
-    deadline = time.monotonic() + 10
-    while time.monotonic() < deadline:
-        for line in server.stdout_lines[1:]:
-            m = LEGACY_RE.search(line)
-            if m:
-                return m.group(1).strip("[]"), int(m.group(2))
-        time.sleep(0.01)
-    pytest.fail(f"no 'legacy listening on' line in {server.stdout_lines}")
-
-
 def policy(k: int, step: int, n: int) -> List[float]:
     """A deterministic action per agent k and step, spanning [0, 1]."""
     return [((i * (k + 3) + step * (2 * k + 1)) % 9) / 8.0 for i in range(n)]
@@ -121,7 +104,7 @@ STEPS = 25
 
 def test_two_legacy_agents_at_once_agree_with_protocol_v1(start_server) -> None:
     srv = start_server("--legacy-port", "0", "--log-level", "warn")
-    host, port = legacy_address(srv)
+    host, port = srv.legacy_address()
     agents = [LegacyAgent(host, port), LegacyAgent(host, port)]
     try:
         tasks = [a.get_task() for a in agents]
@@ -173,7 +156,7 @@ def test_two_legacy_agents_at_once_agree_with_protocol_v1(start_server) -> None:
 
 def test_concurrent_agents_in_threads_and_a_malformed_one(start_server) -> None:
     srv = start_server("--legacy-port", "0", "--log-level", "warn")
-    host, port = legacy_address(srv)
+    host, port = srv.legacy_address()
     results: dict = {}
 
     def run(k: int) -> None:

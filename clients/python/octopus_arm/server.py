@@ -15,6 +15,9 @@ the end of a ``with`` block)::
 :func:`local_server` is one shared server for the whole process, started on first use and
 stopped at exit; the Gymnasium environments use it when they are given no address.
 
+With ``--legacy-port 0`` the server also serves the 2006 text protocol on a free port:
+:meth:`LocalServer.legacy_address` waits for and parses that address.
+
 The binary is, in this order: the ``binary`` argument, ``$OCTOPUS_BIN``, the ``octopus``
 installed next to this Python (the ``octopus-arm`` wheel carries one), or ``octopus`` on
 ``PATH``.
@@ -49,6 +52,8 @@ __all__ = [
 
 #: The first stdout line of ``octopus serve``.
 LISTEN_RE = re.compile(r"^listening on (\S+):(\d+)\s*$")
+#: The second stdout line of ``octopus serve --legacy-port PORT`` (the 2006 text protocol).
+LEGACY_LISTEN_RE = re.compile(r"^legacy listening on (\S+):(\d+)\s*$")
 
 
 class ServerStartError(OctopusArmError, RuntimeError):
@@ -121,10 +126,11 @@ class LocalServer:
         port: Its TCP port.
         args: The command line.
         proc: The :class:`subprocess.Popen`.
+        stdout_lines: Its stdout so far (the first line is the address; with
+            ``--legacy-port`` the second is the legacy one, see :meth:`legacy_address`).
 
     With ``die_with_parent`` (Linux) the server gets SIGTERM when the process that started it
     dies, even by SIGKILL, so that a crashed Ray worker leaves no server behind.
-        stdout_lines: Its stdout so far (the first line is the address).
     """
 
     def __init__(
@@ -152,27 +158,89 @@ class LocalServer:
             preexec_fn=_parent_death_signal() if die_with_parent else None,
         )
         self.stdout_lines: List[str] = []
-        self._first_line = threading.Event()
+        # The reader thread appends to stdout_lines and notifies; waiters wake on each line
+        # and at end of file instead of polling.
+        self._stdout_changed = threading.Condition()
+        self._stdout_closed = False
         self._reader = threading.Thread(target=self._read_stdout, name="octopus-stdout", daemon=True)
         self._reader.start()
-        if not self._first_line.wait(startup_timeout) or not self.stdout_lines:
+        with self._stdout_changed:
+            self._stdout_changed.wait_for(lambda: self.stdout_lines or self._stdout_closed, startup_timeout)
+            first = self.stdout_lines[0] if self.stdout_lines else None
+        if first is None:
+            exited = self._stdout_closed
             log = self.log()
             self.close()
-            raise ServerStartError(f"`{' '.join(self.args)}` did not print its address within {startup_timeout} s\n{log}")
-        m = LISTEN_RE.search(self.stdout_lines[0])
+            why = (
+                f"exited (status {self.proc.returncode}) before printing its address"
+                if exited
+                else f"did not print its address within {startup_timeout} s"
+            )
+            raise ServerStartError(f"`{' '.join(self.args)}` {why}\n{log}")
+        m = LISTEN_RE.search(first)
         if not m:
             log = self.log()
             self.close()
-            raise ServerStartError(f"unexpected first line {self.stdout_lines[0]!r} from `{' '.join(self.args)}`\n{log}")
-        self.host = m.group(1).strip("[]")
-        self.port = int(m.group(2))
+            raise ServerStartError(f"unexpected first line {first!r} from `{' '.join(self.args)}`\n{log}")
+        self.host, self.port = _address(m)
 
     def _read_stdout(self) -> None:
         assert self.proc.stdout is not None
         for raw in self.proc.stdout:
-            self.stdout_lines.append(raw.decode("utf-8", "replace").rstrip("\n"))
-            self._first_line.set()
-        self._first_line.set()
+            with self._stdout_changed:
+                self.stdout_lines.append(raw.decode("utf-8", "replace").rstrip("\n"))
+                self._stdout_changed.notify_all()
+        with self._stdout_changed:
+            self._stdout_closed = True
+            self._stdout_changed.notify_all()
+
+    def wait_for_line(self, pattern: "Union[str, re.Pattern[str]]", timeout: float = 30.0) -> "re.Match[str]":
+        """The first stdout line that matches ``pattern`` (``re.search``), waiting up to
+        ``timeout`` seconds for the server to print it.
+
+        Raises:
+            ServerStartError: The server closed its stdout (it exited) or the time ran out
+                without such a line.
+        """
+        regex = re.compile(pattern) if isinstance(pattern, str) else pattern
+        seen = 0
+        found: "Optional[re.Match[str]]" = None
+
+        def ready() -> bool:
+            nonlocal seen, found
+            for line in self.stdout_lines[seen:]:
+                seen += 1
+                found = regex.search(line)
+                if found:
+                    return True
+            return self._stdout_closed
+
+        with self._stdout_changed:
+            self._stdout_changed.wait_for(ready, timeout)
+            lines = list(self.stdout_lines)
+            closed = self._stdout_closed
+        if found is None:
+            why = "exited" if closed else f"printed nothing like it within {timeout} s"
+            raise ServerStartError(
+                f"no stdout line matching {regex.pattern!r} from `{' '.join(self.args)}`: it {why}; "
+                f"stdout {lines}\n{self.log()}"
+            )
+        return found
+
+    def legacy_address(self, timeout: float = 30.0) -> Tuple[str, int]:
+        """``(host, port)`` of the 2006 text-protocol listener of a server started with
+        ``--legacy-port`` (``0`` picks a free port), from its ``legacy listening on`` line.
+
+        The server prints that line right after its first one, in the same write, but the
+        reader thread may not have seen it yet when :func:`spawn_server` returns; this waits.
+
+        Raises:
+            ServerStartError: The server was started without ``--legacy-port``, or did not
+                print the line.
+        """
+        if not any(a == "--legacy-port" or a.startswith("--legacy-port=") for a in self.args):
+            raise ServerStartError(f"`{' '.join(self.args)}` has no --legacy-port: it serves no legacy protocol")
+        return _address(self.wait_for_line(LEGACY_LISTEN_RE, timeout))
 
     @property
     def address(self) -> Tuple[str, int]:
@@ -225,6 +293,11 @@ class LocalServer:
     def __repr__(self) -> str:
         state = "running" if self.running() else f"exited {self.proc.returncode}"
         return f"<LocalServer {getattr(self, 'host', '?')}:{getattr(self, 'port', '?')} {state}>"
+
+
+def _address(m: "re.Match[str]") -> Tuple[str, int]:
+    """``(host, port)`` from a listening line's match; an IPv6 host loses its brackets."""
+    return m.group(1).strip("[]"), int(m.group(2))
 
 
 def spawn_server(*args: str, **kwargs: Any) -> LocalServer:
