@@ -32,21 +32,32 @@ def test_the_client_version_is_the_workspace_version():
     assert 'dynamic = ["version"]' in pyproject and re.search(r"^version\s*=", pyproject, re.M) is None
     hits = [p for p in python_files() if re.search(r'__version__\s*=\s*"', p.read_text())]
     assert [p.name for p in hits] == ["_version.py"]
+    # Nor is it repeated as a literal (a test that names it goes stale at the next release).
+    literal = re.compile(r"[\"'/]" + re.escape(octopus_arm.__version__) + r"[\"']")
+    repeated = [str(p.relative_to(REPO)) for p in python_files() if p.name != "_version.py" and literal.search(p.read_text())]
+    assert repeated == []
 
 
-def test_no_sys_path_hacks():
-    this = Path(__file__).resolve()
-    offenders = [str(p.relative_to(REPO)) for p in python_files() if p != this and "sys.path.insert" in p.read_text()]
+def test_no_import_path_hacks():
+    # Scripts, tests and docs import the installed client (`pip install -e clients/python`):
+    # no sys.path edits in Python, no PYTHONPATH in the commands the docs and scripts give.
+    in_python = re.compile(r"\bsys\.path\.(insert|append|extend)\b|\bsys\.path\s*\+?=[^=]")
+    in_commands = re.compile(r"\bPYTHONPATH=")
+    offenders = [str(p.relative_to(REPO)) for p in python_files() if in_python.search(p.read_text())]
+    docs = [REPO / "README.md", REPO / "BENCHMARKS.md", *(REPO / "docs").rglob("*.md"), *(REPO / "scripts").glob("*.sh")]
+    docs += [p for p in python_files()]
+    offenders += [str(p.relative_to(REPO)) for p in docs if in_commands.search(p.read_text())]
     assert offenders == []
 
 
 def test_servers_are_started_by_the_one_helper():
-    # `octopus serve --port 0` and the parsing of its address live in octopus_arm.server only.
+    # `octopus serve --port 0` and the parsing of its addresses (the JSON port's and the legacy
+    # port's) live in octopus_arm.server only.
     helper = REPO / "clients" / "python" / "octopus_arm" / "server.py"
     offenders = []
     for p in python_files():
         text = p.read_text()
-        if p not in (helper, Path(__file__).resolve()) and (re.search(r"(?<!legacy )listening on \(", text) or '"--port", "0"' in text):
+        if p not in (helper, Path(__file__).resolve()) and (re.search(r"listening on \(", text) or '"--port", "0"' in text):
             offenders.append(str(p.relative_to(REPO)))
     assert offenders == []
 

@@ -16,6 +16,7 @@ from octopus_arm import (
     OctopusArmError,
     OctopusError,
     ProtocolError,
+    __version__,
     connect,
 )
 
@@ -175,7 +176,7 @@ def test_commands_send_the_documented_data_and_unpack_replies():
             assert c.spec() == spec
         time.sleep(0.05)
     sent = [json.loads(line) for line in srv.received]
-    assert sent[0]["data"] == {"protocol": 1, "client": "octopus_arm-python/0.1.0"}
+    assert sent[0]["data"] == {"protocol": 1, "client": f"octopus_arm-python/{__version__}"}
     assert sent[1]["data"] == {"scene": "food", "overrides": {"pressure": 2}, "clamp_actions": True}
     assert sent[2]["data"] == {"seed": 9, "options": {"base_angle": 0.1}}
     assert sent[3]["data"] == {"action": [0.0, 1.0]}
