@@ -100,8 +100,8 @@ pub struct RunArgs {
     pub seed: u64,
     /// The actions: `zero`, `one`, `random` (uniform in [0, 1]), `constant:X`, or `wave` (a
     /// contraction wave running from base to tip).
-    #[arg(long, default_value = "random", value_parser = crate::run::Policy::parse)]
-    pub policy: crate::run::Policy,
+    #[arg(long, default_value = "random", value_parser = crate::policy::Policy::parse)]
+    pub policy: crate::policy::Policy,
     /// Model variant, replacing the scene's (a 2006 XML file is otherwise `described`).
     #[arg(long, value_enum)]
     pub variant: Option<VariantArg>,

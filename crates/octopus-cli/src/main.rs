@@ -14,6 +14,7 @@
 
 mod args;
 mod convert;
+mod policy;
 mod progress;
 mod run;
 mod scene_files;
@@ -174,25 +175,6 @@ fn render(args: &args::RenderArgs) -> ExitCode {
             ExitCode::FAILURE
         }
     }
-}
-
-/// Loads the suite and opens the results log for `serve --evaluate`.
-pub(crate) fn evaluation(
-    suite: &std::path::Path,
-    results: &std::path::Path,
-) -> anyhow::Result<octopus_server::evaluate::EvaluationMode> {
-    use octopus_server::evaluate::{log::ResultsLog, suite::Suite, Evaluation, EvaluationMode};
-    let suite = Suite::load(suite)?;
-    let log = ResultsLog::open(results)?;
-    tracing::info!(
-        suite = %suite.name,
-        scenes = suite.scenes.len(),
-        episodes = suite.total_episodes(),
-        results = %results.display(),
-        "evaluation mode"
-    );
-    let eval = Evaluation::new(suite, log, Box::new(std::io::stdout()))?;
-    Ok(EvaluationMode(std::sync::Arc::new(eval)))
 }
 
 /// Prints the score tables of a results log; a log without a single valid line is an error.

@@ -22,7 +22,7 @@ pub fn serve(args: ServeArgs) -> ExitCode {
         }
     };
     if let (Some(suite), Some(results)) = (&args.evaluate, &args.results) {
-        match crate::evaluation(suite, results) {
+        match evaluation(suite, results) {
             Ok(mode) => config.evaluation = Some(mode),
             Err(e) => {
                 eprintln!("octopus: {e:#}");
@@ -64,6 +64,25 @@ pub fn serve(args: ServeArgs) -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// Loads the suite and opens the results log for `serve --evaluate`.
+fn evaluation(
+    suite: &std::path::Path,
+    results: &std::path::Path,
+) -> anyhow::Result<octopus_server::evaluate::EvaluationMode> {
+    use octopus_server::evaluate::{log::ResultsLog, suite::Suite, Evaluation, EvaluationMode};
+    let suite = Suite::load(suite)?;
+    let log = ResultsLog::open(results)?;
+    tracing::info!(
+        suite = %suite.name,
+        scenes = suite.scenes.len(),
+        episodes = suite.total_episodes(),
+        results = %results.display(),
+        "evaluation mode"
+    );
+    let eval = Evaluation::new(suite, log, Box::new(std::io::stdout()))?;
+    Ok(EvaluationMode(std::sync::Arc::new(eval)))
 }
 
 /// Raises the soft limit on open files to the hard limit, as servers do: each session
