@@ -21,9 +21,9 @@
 //!
 //! The adversarial runs drive the 2006 arm in both variants with all ones, dorsal against
 //! ventral alternating every action, and dorsal/ventral bang-bang with half-periods of one to
-//! six actions (the arm's resonance lies among them: `octopus-bench stability` finds it).
+//! six actions (the arm's resonance lies among them: `octopus bench stability` finds it).
 //! 100,000-action episodes are `#[ignore]`d here (run them with `cargo test --release -p
-//! octopus-sim --test stability -- --ignored`) and part of `octopus-bench stability`.
+//! octopus-sim --test stability -- --ignored`) and part of `octopus bench stability`.
 
 use octopus_sim::scene::{ArmGenerator, Objective, Target, TaskSpec};
 use octopus_sim::{EndReason, Env, ResetOptions, Scene, Variant};
