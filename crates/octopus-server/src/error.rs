@@ -4,8 +4,24 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// The `error.code` of an error reply (PROTOCOL.md section 5).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+///
+/// The wire names are derived from the variant names, by serde for the JSON and by strum for
+/// [`ErrorCode::as_str`] and [`ErrorCode::ALL`], so that a new code cannot be left out of
+/// either; a test checks that the two spell every code alike.
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    Serialize,
+    Deserialize,
+    strum::IntoStaticStr,
+    strum::VariantArray,
+)]
 #[serde(rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
 pub enum ErrorCode {
     /// The line is not JSON.
     BadJson,
@@ -53,56 +69,12 @@ pub enum ErrorCode {
 }
 
 impl ErrorCode {
-    /// Every code, in the order of the protocol's table.
-    pub const ALL: [ErrorCode; 21] = [
-        ErrorCode::BadJson,
-        ErrorCode::BadFrame,
-        ErrorCode::UnknownCommand,
-        ErrorCode::BadRequest,
-        ErrorCode::BadAction,
-        ErrorCode::NoEnv,
-        ErrorCode::NoEpisode,
-        ErrorCode::EpisodeOver,
-        ErrorCode::UnknownScene,
-        ErrorCode::InvalidScene,
-        ErrorCode::VersionMismatch,
-        ErrorCode::TooLarge,
-        ErrorCode::Busy,
-        ErrorCode::Timeout,
-        ErrorCode::Internal,
-        ErrorCode::ShuttingDown,
-        ErrorCode::Unauthorized,
-        ErrorCode::Forbidden,
-        ErrorCode::ThinkTimeExceeded,
-        ErrorCode::OverBudget,
-        ErrorCode::DeadlineExceeded,
-    ];
+    /// Every code, in the order of the protocol's table (the order of declaration).
+    pub const ALL: &'static [ErrorCode] = <ErrorCode as strum::VariantArray>::VARIANTS;
 
     /// The code as written on the wire, e.g. `"bad_json"`.
     pub fn as_str(self) -> &'static str {
-        match self {
-            ErrorCode::BadJson => "bad_json",
-            ErrorCode::BadFrame => "bad_frame",
-            ErrorCode::UnknownCommand => "unknown_command",
-            ErrorCode::BadRequest => "bad_request",
-            ErrorCode::BadAction => "bad_action",
-            ErrorCode::NoEnv => "no_env",
-            ErrorCode::NoEpisode => "no_episode",
-            ErrorCode::EpisodeOver => "episode_over",
-            ErrorCode::UnknownScene => "unknown_scene",
-            ErrorCode::InvalidScene => "invalid_scene",
-            ErrorCode::VersionMismatch => "version_mismatch",
-            ErrorCode::TooLarge => "too_large",
-            ErrorCode::Busy => "busy",
-            ErrorCode::Timeout => "timeout",
-            ErrorCode::Internal => "internal",
-            ErrorCode::ShuttingDown => "shutting_down",
-            ErrorCode::Unauthorized => "unauthorized",
-            ErrorCode::Forbidden => "forbidden",
-            ErrorCode::ThinkTimeExceeded => "think_time_exceeded",
-            ErrorCode::OverBudget => "over_budget",
-            ErrorCode::DeadlineExceeded => "deadline_exceeded",
-        }
+        self.into()
     }
 }
 
@@ -216,4 +188,34 @@ pub enum Error {
     /// The configuration is unusable.
     #[error("invalid configuration: {0}")]
     Config(String),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_code_is_spelt_on_the_wire_as_as_str_says() {
+        for &code in ErrorCode::ALL {
+            let wire = serde_json::to_value(code).expect("serialise");
+            assert_eq!(wire, serde_json::Value::from(code.as_str()), "{code:?}");
+            let back: ErrorCode = serde_json::from_value(wire).expect("deserialise");
+            assert_eq!(back, code);
+        }
+    }
+
+    #[test]
+    fn all_lists_each_code_once_in_the_protocol_order() {
+        let names: Vec<&str> = ErrorCode::ALL.iter().map(|c| c.as_str()).collect();
+        assert_eq!(names[..3], ["bad_json", "bad_frame", "unknown_command"]);
+        assert_eq!(names.last(), Some(&"deadline_exceeded"));
+        let mut unique = names.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), names.len());
+        assert_eq!(
+            ErrorCode::ThinkTimeExceeded.to_string(),
+            "think_time_exceeded"
+        );
+    }
 }

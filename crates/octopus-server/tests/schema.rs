@@ -182,7 +182,7 @@ fn every_reply_type_matches_the_schema() {
     let bodies = vec![
         ReplyBody::Hello(octopus_server::protocol::HelloReply {
             server: "octopus-arm".into(),
-            version: "0.1.0".into(),
+            version: octopus_server::protocol::SERVER_VERSION.into(),
             protocol: 1,
             session: 1,
             scenes: vec!["food".into()],
@@ -331,7 +331,7 @@ fn every_reply_type_matches_the_schema() {
             assert_valid(&schema, &v, &v["type"].to_string());
         }
     }
-    for code in ErrorCode::ALL {
+    for &code in ErrorCode::ALL {
         let v = wire(&Reply::error(
             Id::new(json!(1)),
             ProtoError::new(code, "why"),
