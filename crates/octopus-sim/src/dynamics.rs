@@ -17,7 +17,7 @@ use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem, S
 use crate::kernel::ArmKernel;
 use crate::laws::{FrictionLaw, MuscleLaw, Variant};
 use crate::math::{quad_area, v2};
-use crate::scene::{Scene, TaskSpec};
+use crate::scene::Scene;
 
 /// The model of one scene: particles, force terms, base and muscle activations.
 #[derive(Debug, Clone)]
@@ -85,10 +85,8 @@ impl Dynamics {
     fn assemble(scene: &Scene, assembly: Assembly) -> Self {
         let full = assembly == Assembly::Full;
         let c = scene.compartments();
-        let food: &[crate::scene::Food] = match &scene.task {
-            TaskSpec::Food(f) => &f.food,
-            TaskSpec::Target(_) => &[],
-        };
+        // The task's point masses (food) follow the arm's nodes.
+        let food = scene.task.bodies();
         let layout = Layout {
             compartments: c,
             food: food.len(),

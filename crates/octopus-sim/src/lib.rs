@@ -18,7 +18,8 @@
 //!   bit the reference's results).
 //! - [`integrators`]: the integrator interface; RK4 (the default), Dormand–Prince 5(4),
 //!   symplectic Euler and the Rosenbrock method ROS2.
-//! - [`task`]: food and target task trackers.
+//! - [`task`]: the [`Task`](task::Task) trait (what the agent is rewarded for, and how to add a
+//!   task) and the food and target tasks.
 //! - [`env`](mod@env): the Gymnasium-shaped [`Env`] (reset, step, observation, state, spaces).
 //! - [`batch`]: [`EnvBatch`], many environments of one scene stepped together, four at a time
 //!   as SIMD lanes, each bit for bit what an [`Env`] gives.
@@ -42,6 +43,7 @@
 
 pub mod batch;
 pub mod bodies;
+mod checks;
 pub mod constants;
 pub mod cost;
 pub mod dynamics;
@@ -52,6 +54,7 @@ pub mod integrators;
 mod kernel;
 pub mod laws;
 pub mod math;
+mod randomization;
 pub mod scene;
 pub mod task;
 

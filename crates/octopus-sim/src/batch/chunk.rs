@@ -64,7 +64,7 @@ impl<'a> Iterator for ChunksMut<'a> {
         }
         let g = self.per.min(self.groups.len());
         let len = (g * LANES).min(self.left);
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         let (groups, rest) = std::mem::take(&mut self.groups).split_at_mut(g);
         let (obs, orest) = std::mem::take(&mut self.obs).split_at_mut(len * d);
         self.groups = rest;
@@ -155,7 +155,7 @@ impl<'a> BatchChunk<'a> {
 
     /// Environment `i`'s observation.
     pub fn observation(&self, i: usize) -> &[f64] {
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         let k = i - self.first;
         &self.obs[k * d..(k + 1) * d]
     }
@@ -191,7 +191,7 @@ impl<'a> BatchChunk<'a> {
         options: &ResetOptions,
     ) -> Result<ResetInfo, BatchError> {
         let (g, l) = self.locate(i)?;
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         let at = (g * LANES + l) * d;
         self.groups[g]
             .reset(self.shared, l, seed, options, &mut self.obs[at..at + d])
@@ -201,7 +201,7 @@ impl<'a> BatchChunk<'a> {
     /// Restores environment `i`'s state (as [`Env::set_state`](crate::Env::set_state)).
     pub fn set_state(&mut self, i: usize, s: &EnvState) -> Result<(), BatchError> {
         let (g, l) = self.locate(i)?;
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         let at = (g * LANES + l) * d;
         self.groups[g]
             .set_state(self.shared, l, s, &mut self.obs[at..at + d])
@@ -234,7 +234,7 @@ impl<'a> BatchChunk<'a> {
     /// every environment; true once it is complete and the outcomes are in (at once when no
     /// step is under way).
     pub fn continue_step(&mut self, budget: u32) -> Result<bool, BatchError> {
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         let mut done = true;
         for (g, obs) in self.groups.iter_mut().zip(self.obs.chunks_mut(LANES * d)) {
             done &= g.advance(self.shared, obs, budget);
@@ -246,7 +246,7 @@ impl<'a> BatchChunk<'a> {
     /// states before it and their episodes are over (see
     /// [`Env::abandon_step`](crate::Env::abandon_step)). False when no step was under way.
     pub fn abandon_step(&mut self) -> bool {
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         let mut any = false;
         for (g, obs) in self.groups.iter_mut().zip(self.obs.chunks(LANES * d)) {
             any |= g.abandon(self.shared, obs);

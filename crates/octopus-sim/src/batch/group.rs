@@ -206,7 +206,7 @@ impl Group {
         match self {
             Group::Lanes(g) => g.advance(shared, obs, budget),
             Group::Each(v) => {
-                let d = shared.layout.state_len();
+                let d = shared.obs_len;
                 let mut done = true;
                 for (e, o) in v.iter_mut().zip(obs.chunks_exact_mut(d)) {
                     if e.env.step_progress().is_none() {
@@ -239,8 +239,8 @@ impl Group {
                         e.episode.status = EpisodeStatus::Over;
                         e.report.stepped = false;
                     }
-                    let d = shared.layout.state_len();
-                    scatter(&mut g.y, l, &obs[l * d..(l + 1) * d]);
+                    let (d, n) = (shared.obs_len, shared.layout.state_len());
+                    scatter(&mut g.y, l, &obs[l * d..l * d + n]);
                 }
                 true
             }
@@ -255,7 +255,8 @@ impl Group {
         }
     }
 
-    /// Resets environment `i` (see [`Env::reset`]); `obs` is its observation.
+    /// Resets environment `i` (see [`Env::reset`]); `obs` is its observation (the state,
+    /// then what the task appends).
     pub fn reset(
         &mut self,
         shared: &Shared,
@@ -270,8 +271,9 @@ impl Group {
         match self {
             Group::Lanes(g) => {
                 let e = &mut g.envs[i];
+                let n = shared.layout.state_len();
                 // NOTE: into a copy first, so that a refusal changes nothing.
-                g.column.copy_from_slice(obs);
+                g.column.copy_from_slice(&obs[..n]);
                 let info = e
                     .episode
                     .reset(
@@ -283,8 +285,9 @@ impl Group {
                         &mut e.activation,
                     )
                     .map_err(|source| BatchError::Env { index: i, source })?;
-                obs.copy_from_slice(&g.column);
-                scatter(&mut g.y, i, obs);
+                obs[..n].copy_from_slice(&g.column);
+                e.episode.observe(&shared.model(), &mut obs[n..]);
+                scatter(&mut g.y, i, &obs[..n]);
                 if let Some(s) = &mut g.sweeps[i] {
                     s.invalidate();
                 }
@@ -305,9 +308,12 @@ impl Group {
     }
 
     /// Environment `i`'s complete state; `obs` is its observation.
-    pub fn state(&self, i: usize, obs: &[f64]) -> EnvState {
+    pub fn state(&self, shared: &Shared, i: usize, obs: &[f64]) -> EnvState {
         match self {
-            Group::Lanes(g) => g.envs[i].episode.state(obs, &g.envs[i].activation),
+            Group::Lanes(g) => {
+                let (e, n) = (&g.envs[i], shared.layout.state_len());
+                e.episode.state(&shared.model(), &obs[..n], &e.activation)
+            }
             Group::Each(v) => v[i].env.state(),
         }
     }
@@ -327,11 +333,13 @@ impl Group {
         match self {
             Group::Lanes(g) => {
                 let e = &mut g.envs[i];
-                let model = shared.model();
+                let (model, n) = (shared.model(), shared.layout.state_len());
                 e.episode.check_state(&model, s).map_err(refused)?;
+                let (state, appended) = obs.split_at_mut(n);
                 e.episode
-                    .set_state(&model, s, obs, &mut e.activation, &mut e.active);
-                scatter(&mut g.y, i, obs);
+                    .set_state(&model, s, state, &mut e.activation, &mut e.active);
+                e.episode.observe(&model, appended);
+                scatter(&mut g.y, i, state);
                 if let Some(s) = &mut g.sweeps[i] {
                     s.invalidate();
                 }
@@ -394,7 +402,7 @@ impl LaneGroup {
             return false;
         }
         self.progress = None;
-        let d = shared.layout.state_len();
+        let (d, n) = (shared.obs_len, shared.layout.state_len());
         let model = shared.model();
         for l in 0..LANES {
             let Some(e) = self.envs.get_mut(l) else {
@@ -402,7 +410,7 @@ impl LaneGroup {
                 scatter(&mut self.y, l, &shared.initial);
                 continue;
             };
-            let o = &mut obs[l * d..(l + 1) * d];
+            let (o, appended) = obs[l * d..(l + 1) * d].split_at_mut(n);
             if e.report.stepped {
                 gather(&self.y, l, &mut self.column);
                 let out = &mut e.report.outcome;
@@ -417,6 +425,7 @@ impl LaneGroup {
                 );
                 (out.reward, out.terminated, out.truncated) = (reward, terminated, truncated);
                 o.copy_from_slice(&self.column);
+                e.episode.observe(&model, appended);
                 if !out.info.eaten.is_empty() {
                     if let Some(s) = &mut self.sweeps[l] {
                         s.invalidate();

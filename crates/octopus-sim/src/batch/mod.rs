@@ -59,6 +59,8 @@ pub(crate) struct Shared {
     layout: Layout,
     base: Base,
     initial: Vec<f64>,
+    /// Length of one observation `D`: the state, then what the task appends.
+    obs_len: usize,
     action_len: usize,
     /// The four-arm kernels, when the environments run as lanes.
     lanes: Option<EnvsKernel>,
@@ -101,6 +103,7 @@ impl EnvBatch {
             layout,
             base: dynamics.base,
             initial: template.initial().to_vec(),
+            obs_len: spec.observation_space.len(),
             action_len: 3 * layout.compartments,
             lanes: kernel.map(|k| k.for_envs(&dynamics.base, layout)),
             sweep: kernel.and_then(|k| k.sweep_for_envs()),
@@ -112,7 +115,7 @@ impl EnvBatch {
             .map(|g| Group::new(&shared, (count - LANES * g).min(LANES)))
             .collect();
         Ok(EnvBatch {
-            obs: shared.initial.repeat(count),
+            obs: shared.template.observation().repeat(count),
             shared,
             groups,
             len: count,
@@ -152,7 +155,7 @@ impl EnvBatch {
 
     /// Environment `i`'s observation (as [`Env::observation`]).
     pub fn observation(&self, i: usize) -> &[f64] {
-        let d = self.shared.layout.state_len();
+        let d = self.shared.obs_len;
         &self.obs[i * d..(i + 1) * d]
     }
 
@@ -180,7 +183,7 @@ impl EnvBatch {
 
     /// Environment `i`'s complete state (as [`Env::state`]).
     pub fn state(&self, i: usize) -> EnvState {
-        self.groups[i / LANES].state(i % LANES, self.observation(i))
+        self.groups[i / LANES].state(&self.shared, i % LANES, self.observation(i))
     }
 
     /// Restores environment `i`'s state (as [`Env::set_state`]).

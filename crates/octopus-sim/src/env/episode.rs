@@ -4,16 +4,16 @@
 //! [`Env`](super::Env) and the environments of a [`crate::EnvBatch`] share it, so an
 //! environment behaves the same whichever way it is stepped.
 
-use rand::{Rng, SeedableRng};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::{EndReason, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepInfo};
 use crate::bodies::Layout;
 use crate::error::EnvError;
 use crate::forces::Base;
-use crate::math::{v2, Vec2};
-use crate::scene::{OffsetBox, Scene, TaskSpec};
-use crate::task::{quad_contains, FoodTracker, TargetTracker, TaskState, Tracker};
+use crate::math::Vec2;
+use crate::scene::Scene;
+use crate::task::{outside_bounds, uniform, Draw, StepView, Tracker};
 
 /// What the episode logic reads of an env's model.
 #[derive(Clone, Copy)]
@@ -39,12 +39,8 @@ pub(crate) struct Episode {
 impl Episode {
     /// No episode yet.
     pub fn new(scene: &Scene) -> Self {
-        let tracker = match &scene.task {
-            TaskSpec::Food(f) => Tracker::Food(FoodTracker::new(f)),
-            TaskSpec::Target(t) => Tracker::Target(TargetTracker::new(t)),
-        };
         Episode {
-            tracker,
+            tracker: scene.task.tracker(),
             status: EpisodeStatus::NotStarted,
             elapsed: 0,
             seed: 0,
@@ -72,15 +68,13 @@ impl Episode {
                 pair.lower.velocity,
             );
         }
-        if let TaskSpec::Food(f) = &scene.task {
-            for (k, food) in f.food.iter().enumerate() {
-                put(
-                    &mut initial,
-                    layout.food_offset(k),
-                    food.position,
-                    food.velocity,
-                );
-            }
+        for (k, body) in scene.task.bodies().iter().enumerate() {
+            put(
+                &mut initial,
+                layout.food_offset(k),
+                body.position,
+                body.velocity,
+            );
         }
         initial
     }
@@ -115,36 +109,17 @@ impl Episode {
         // refused reset must leave as it was.
         let mut first = m.initial.to_vec();
         rotate_arm(m, &mut first, angle);
-        let layout = m.layout;
-        let mut targets = None;
-        match &self.tracker {
-            Tracker::Food(_) => {
-                let TaskSpec::Food(task) = &m.scene.task else {
-                    unreachable!("tracker follows the task")
-                };
-                for (k, food) in task.food.iter().enumerate() {
-                    let drawn = offset(&mut rng, rand.food_offset, food.position);
-                    let p = options.food_positions.as_ref().map_or(drawn, |ps| ps[k]);
-                    let o = layout.food_offset(k);
-                    first[o] = p[0];
-                    first[o + 1] = p[1];
-                }
-            }
-            Tracker::Target(t) => {
-                let drawn: Vec<[f64; 2]> = t
-                    .nominal
-                    .iter()
-                    .map(|p| offset(&mut rng, rand.target_offset, *p))
-                    .collect();
-                targets = Some(options.target_positions.clone().unwrap_or(drawn));
-            }
-        }
-        check_bounds(m, &first, targets.as_deref(), options)?;
+        // NOTE: the task draws into a copy of its tracker, committed with the state.
+        let mut tracker = self.tracker.clone();
+        let task = &m.scene.task;
+        task.reset(
+            &mut tracker,
+            &mut Draw::new(&mut rng, m.layout, &rand, options, &mut first),
+        );
+        check_bounds(m, &first, options)?;
+        task.check_reset(&tracker, options, m.scene.divergence_bound)?;
         y.copy_from_slice(&first);
-        match &mut self.tracker {
-            Tracker::Food(t) => t.reset(),
-            Tracker::Target(t) => t.reset(targets.as_deref().unwrap_or_default()),
-        }
+        self.tracker = tracker;
         self.seed = seed;
         self.episode = episode;
         self.has_reset = true;
@@ -213,10 +188,10 @@ impl Episode {
         let truncated = !terminated && self.elapsed >= m.scene.task.time_limit();
         if terminated || truncated {
             self.status = EpisodeStatus::Over;
-            info.reason = Some(match (&self.tracker, terminated) {
-                (Tracker::Food(_), true) => EndReason::AllFoodEaten,
-                (Tracker::Target(_), true) => EndReason::ObjectiveAccomplished,
-                (_, false) => EndReason::TimeLimit,
+            info.reason = Some(if terminated {
+                m.scene.task.complete_reason()
+            } else {
+                EndReason::TimeLimit
             });
         }
         (achieved.unwrap_or(step_reward), terminated, truncated)
@@ -231,73 +206,21 @@ impl Episode {
         active: &mut [bool],
         info: &mut StepInfo,
     ) -> (Option<f64>, bool) {
-        let layout = m.layout;
-        match &mut self.tracker {
-            Tracker::Food(t) => {
-                let reward = t.check(
-                    |k| {
-                        let o = layout.food_offset(k);
-                        [y[o], y[o + 1]]
-                    },
-                    &mut info.eaten,
-                );
-                for &k in &info.eaten {
-                    active[layout.food(k)] = false;
-                }
-                (reward, t.all_eaten())
-            }
-            Tracker::Target(t) => {
-                let [pu, pl, _, _] = m.base.placement(y[0], y[1]);
-                let c = layout.compartments;
-                // Node pair `j` of the arm: the base pair placed from `(θ, ω)`, the others
-                // from their state slots.
-                let pos = |upper: bool, j: usize| -> Vec2 {
-                    match (upper, j) {
-                        (true, 0) => pu,
-                        (false, 0) => pl,
-                        (true, j) => Vec2::new(y[4 * j - 2], y[4 * j - 1]),
-                        (false, j) => Vec2::new(y[4 * (c + j) - 2], y[4 * (c + j) - 1]),
-                    }
-                };
-                let round = m.scene.resolved_laws().f32_hit_test;
-                let inside = |p: [f64; 2]| {
-                    (1..=c).any(|j| {
-                        let q =
-                            [(true, j - 1), (true, j), (false, j), (false, j - 1)].map(|(u, k)| {
-                                let v = pos(u, k);
-                                if round {
-                                    [v.x as f32 as f64, v.y as f32 as f64]
-                                } else {
-                                    [v.x, v.y]
-                                }
-                            });
-                        quad_contains(q, p)
-                    })
-                };
-                let hit = t.check(&inside);
-                let reward = hit.map(|i| {
-                    info.targets_hit.push(i);
-                    t.rewards[i]
-                });
-                (reward, t.done())
-            }
-        }
+        let bodies = m.layout.food(0);
+        let mut view = StepView::new(
+            y,
+            m.layout,
+            m.base,
+            m.scene.resolved_laws().f32_hit_test,
+            &mut active[bodies..],
+        );
+        let a = m.scene.task.check(&mut self.tracker, &mut view, info);
+        (a.reward, a.complete)
     }
 
     /// The complete state with `y` and `activation` (see [`Env::state`](super::Env::state)).
-    pub fn state(&self, y: &[f64], activation: &[f64]) -> EnvState {
-        let task = match &self.tracker {
-            Tracker::Food(t) => TaskState {
-                eaten: t.eaten.clone(),
-                ..TaskState::default()
-            },
-            Tracker::Target(t) => TaskState {
-                progress: t.progress.clone(),
-                accomplished: t.accomplished.clone(),
-                targets: t.positions.clone(),
-                ..TaskState::default()
-            },
-        };
+    pub fn state(&self, m: &Model, y: &[f64], activation: &[f64]) -> EnvState {
+        let task = m.scene.task.save(&self.tracker);
         EnvState {
             ode: y.to_vec(),
             activations: activation.to_vec(),
@@ -327,19 +250,10 @@ impl Episode {
         self.episode = s.episode;
         self.has_reset = s.status != EpisodeStatus::NotStarted;
         active.fill(true);
-        match &mut self.tracker {
-            Tracker::Food(t) => {
-                t.eaten.copy_from_slice(&s.task.eaten);
-                for (k, &e) in t.eaten.iter().enumerate() {
-                    active[m.layout.food(k)] = !e;
-                }
-            }
-            Tracker::Target(t) => {
-                t.progress.copy_from_slice(&s.task.progress);
-                t.accomplished.copy_from_slice(&s.task.accomplished);
-                t.positions.copy_from_slice(&s.task.targets);
-            }
-        }
+        let bodies = m.layout.food(0);
+        m.scene
+            .task
+            .restore(&mut self.tracker, &s.task, &mut active[bodies..]);
     }
 
     pub fn check_state(&self, m: &Model, s: &EnvState) -> Result<(), EnvError> {
@@ -377,46 +291,19 @@ impl Episode {
             return Err(bad("activations", format!("value {i} is not in [0, 1]")));
         }
         check_counters(m, s)?;
-        let t = &s.task;
-        match &self.tracker {
-            Tracker::Food(f) => {
-                len("task.eaten", t.eaten.len(), f.eaten.len())?;
-                len("task.progress", t.progress.len(), 0)?;
-                len("task.accomplished", t.accomplished.len(), 0)?;
-                len("task.targets", t.targets.len(), 0)?;
-            }
-            Tracker::Target(g) => {
-                len("task.eaten", t.eaten.len(), 0)?;
-                len("task.progress", t.progress.len(), g.node_count())?;
-                len("task.accomplished", t.accomplished.len(), g.node_count())?;
-                len("task.targets", t.targets.len(), g.positions.len())?;
-                if t.targets.iter().flatten().any(|x| !x.is_finite()) {
-                    return Err(bad("task.targets", "positions must be finite".into()));
-                }
-                // Held to the observation bounds like the state: targets may become part of
-                // the observation.
-                if let Some(k) = t
-                    .targets
-                    .iter()
-                    .position(|p| p.iter().any(|x| x.abs() > bound))
-                {
-                    return Err(bad(
-                        "task.targets",
-                        format!(
-                            "position {k} = {:?} exceeds the divergence bound {bound:?}",
-                            t.targets[k]
-                        ),
-                    ));
-                }
-                if let Some(i) = (0..g.node_count()).find(|&i| t.progress[i] > g.max_progress(i)) {
-                    return Err(bad(
-                        "task.progress",
-                        format!("value {i} = {} is out of range", t.progress[i]),
-                    ));
-                }
-            }
-        }
-        Ok(())
+        let (t, n) = (&s.task, m.scene.task.saved_lengths(&self.tracker));
+        len("task.eaten", t.eaten.len(), n.eaten)?;
+        len("task.progress", t.progress.len(), n.progress)?;
+        len("task.accomplished", t.accomplished.len(), n.accomplished)?;
+        len("task.targets", t.targets.len(), n.targets)?;
+        m.scene.task.check_saved(&self.tracker, t, bound)
+    }
+
+    /// Writes what the task appends to the observation (see [`Task::observe`]) into `out`.
+    ///
+    /// [`Task::observe`]: crate::task::Task::observe
+    pub fn observe(&self, m: &Model, out: &mut [f64]) {
+        m.scene.task.observe(&self.tracker, out);
     }
 }
 
@@ -458,24 +345,13 @@ fn check_counters(m: &Model, s: &EnvState) -> Result<(), EnvError> {
 }
 
 /// Refuses a reset whose state would put a value outside the declared observation bounds
-/// (the scene's `divergence_bound`) on the wire; targets are held to them too, as they may
-/// become part of the observation. The scene's own draws are checked by scene validation, so
-/// a refusal names the option responsible.
-fn check_bounds(
-    m: &Model,
-    y: &[f64],
-    targets: Option<&[[f64; 2]]>,
-    o: &ResetOptions,
-) -> Result<(), EnvError> {
+/// (the scene's `divergence_bound`) on the wire (the task checks its own values:
+/// `Task::check_reset`). The scene's own draws are checked by scene validation, so a refusal
+/// names the option responsible.
+fn check_bounds(m: &Model, y: &[f64], o: &ResetOptions) -> Result<(), EnvError> {
     let bound = m.scene.divergence_bound;
     let outside = |v: f64| !v.is_finite() || v.abs() > bound;
-    let refuse = |field: &str, what: String| EnvError::InvalidOptions {
-        field: field.to_string(),
-        reason: format!(
-            "{what} lies outside the observation bounds [-{bound:?}, {bound:?}] (the scene's \
-             divergence_bound)"
-        ),
-    };
+    let refuse = |field: &str, what: String| outside_bounds(field, what, bound);
     let layout = m.layout;
     if let Some(i) = y.iter().position(|&v| outside(v)) {
         let food = (0..layout.food).find(|&k| {
@@ -506,20 +382,6 @@ fn check_bounds(
                 ),
             ),
         });
-    }
-    if let Some(ts) = targets {
-        if let Some(k) = ts.iter().position(|p| outside(p[0]) || outside(p[1])) {
-            let field = if o.target_positions.is_some() {
-                "target_positions"
-            } else {
-                "(scene)"
-            };
-            let p = ts[k];
-            return Err(refuse(
-                field,
-                format!("position {k} = [{:?}, {:?}]", p[0], p[1]),
-            ));
-        }
     }
     Ok(())
 }
@@ -580,18 +442,4 @@ fn rotate_arm(m: &Model, y: &mut [f64], angle: f64) {
 
 fn put(y: &mut [f64], o: usize, p: [f64; 2], v: [f64; 2]) {
     y[o..o + 4].copy_from_slice(&[p[0], p[1], v[0], v[1]]);
-}
-
-fn uniform(rng: &mut ChaCha8Rng, lo: f64, hi: f64) -> f64 {
-    lo + (hi - lo) * rng.gen::<f64>()
-}
-
-fn offset(rng: &mut ChaCha8Rng, b: Option<OffsetBox>, p: [f64; 2]) -> [f64; 2] {
-    match b {
-        Some(b) => {
-            let d = v2([uniform(rng, b.x[0], b.x[1]), uniform(rng, b.y[0], b.y[1])]);
-            [p[0] + d.x, p[1] + d.y]
-        }
-        None => p,
-    }
 }

@@ -48,6 +48,10 @@ pub struct Env {
     pending: Option<ActionProgress>,
     /// The scene's initial state, before any per-reset randomisation.
     initial: Vec<f64>,
+    /// The observation when the task appends values to the state (see
+    /// [`Env::observation`]), kept up to date at every episode event; empty otherwise, so
+    /// that the 2006 observation (the state itself) costs no copy.
+    obs: Vec<f64>,
     episode: Episode,
 }
 
@@ -61,6 +65,14 @@ impl Env {
         let initial = Episode::initial_state(&scene, layout, dynamics.base.theta0);
         let episode = Episode::new(&scene);
         let spec = Arc::new(EnvSpec::new(&scene, &layout));
+        let mut obs = Vec::new();
+        if spec.observation_space.len() > initial.len() {
+            obs = vec![0.0; spec.observation_space.len()];
+            obs[..initial.len()].copy_from_slice(&initial);
+            scene
+                .task
+                .observe(&episode.tracker, &mut obs[initial.len()..]);
+        }
         // NOTE: methods that update the state entry by entry integrate in the kernels' own
         // layout (the same bits, fewer copies per evaluation); the others in the observation's
         // (ROS2 with the arm's declared Jacobian structure).
@@ -81,6 +93,7 @@ impl Env {
             activation_prev: dynamics.activation.clone(),
             pending: None,
             initial,
+            obs,
             episode,
             dynamics,
             scene: Arc::new(scene),
@@ -98,9 +111,27 @@ impl Env {
     }
 
     /// The current observation: `[θ, ω, (x, y, vx, vy) of upper nodes 1..C, of lower nodes
-    /// 1..C, of each food]`. Always finite. Eaten food keeps the entries it had when eaten.
+    /// 1..C, of each food]` (the state), then whatever the task appends (the target
+    /// positions of a target task with `observe_targets`). Always finite, within the
+    /// observation space's bounds. Eaten food keeps the entries it had when eaten.
     pub fn observation(&self) -> &[f64] {
-        &self.y
+        if self.obs.is_empty() {
+            &self.y
+        } else {
+            &self.obs
+        }
+    }
+
+    /// Brings the observation up to date with the state and the task.
+    fn refresh_observation(&mut self) {
+        if self.obs.is_empty() {
+            return;
+        }
+        let n = self.y.len();
+        self.obs[..n].copy_from_slice(&self.y);
+        self.scene
+            .task
+            .observe(&self.episode.tracker, &mut self.obs[n..]);
     }
 
     /// Where the env is in its episode.
@@ -143,6 +174,7 @@ impl Env {
             &mut self.dynamics.activation,
         )?;
         self.pending = None;
+        self.refresh_observation();
         Ok(info)
     }
 
@@ -250,6 +282,7 @@ impl Env {
             .activation
             .copy_from_slice(&self.activation_prev);
         self.episode.status = EpisodeStatus::Over;
+        self.refresh_observation();
         true
     }
 
@@ -284,6 +317,7 @@ impl Env {
             &mut self.dynamics.bodies.active,
             &mut info,
         );
+        self.refresh_observation();
         StepOutcome {
             reward,
             terminated,

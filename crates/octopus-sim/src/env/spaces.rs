@@ -4,7 +4,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::bodies::Layout;
 use crate::laws::Variant;
-use crate::scene::{Scene, TaskSpec};
+use crate::scene::Scene;
 
 /// A box space: per-component bounds and names. An unbounded component would have infinite
 /// bounds (written as JSON `null` by serde_json); the spaces of an [`Env`](crate::Env) are all
@@ -84,6 +84,8 @@ impl EnvSpec {
         for k in 0..layout.food {
             obs.extend(quad("food", k));
         }
+        // NOTE: what the task appends (e.g. the target positions) comes after the state.
+        obs.extend(scene.task.observation_names());
         let act = (0..layout.compartments)
             .flat_map(|c| {
                 ["dorsal", "transversal", "ventral"].map(|m| format!("compartment[{c}].{m}"))
@@ -98,42 +100,11 @@ impl EnvSpec {
             // and clients (Gymnasium's checker among them) get a finite box.
             observation_space: BoxSpace::new(obs, -scene.divergence_bound, scene.divergence_bound),
             action_space: BoxSpace::new(act, 0.0, 1.0),
-            reward_range: reward_range(&scene.task),
+            reward_range: scene.task.reward_range(),
             time_limit: scene.task.time_limit(),
             steps_per_action: i.steps_per_action,
             step: i.step,
             action_duration: i.step * i.steps_per_action as f64,
         }
     }
-}
-
-/// Per-step rewards are the step reward, the sum of any set of food eaten together, or one
-/// target's value.
-fn reward_range(task: &TaskSpec) -> [f64; 2] {
-    let step = task.step_reward();
-    let (lo, hi) = match task {
-        TaskSpec::Food(f) => {
-            let neg: f64 = f.food.iter().map(|x| x.reward.min(0.0)).sum();
-            let pos: f64 = f.food.iter().map(|x| x.reward.max(0.0)).sum();
-            let min_one = f
-                .food
-                .iter()
-                .map(|x| x.reward)
-                .fold(f64::INFINITY, f64::min);
-            let max_one = f
-                .food
-                .iter()
-                .map(|x| x.reward)
-                .fold(f64::NEG_INFINITY, f64::max);
-            (neg.min(min_one), pos.max(max_one))
-        }
-        TaskSpec::Target(t) => {
-            let r: Vec<f64> = t.objective.targets().iter().map(|t| t.reward).collect();
-            (
-                r.iter().copied().fold(f64::INFINITY, f64::min),
-                r.iter().copied().fold(f64::NEG_INFINITY, f64::max),
-            )
-        }
-    };
-    [lo.min(step), hi.max(step)]
 }

@@ -8,7 +8,8 @@ impl Env {
     /// The complete state: restoring it with [`set_state`](Env::set_state) reproduces every
     /// later step bit for bit.
     pub fn state(&self) -> EnvState {
-        self.episode.state(&self.y, &self.dynamics.activation)
+        self.episode
+            .state(&self.model(), &self.y, &self.dynamics.activation)
     }
 
     /// Restores a state taken from an env of the same scene. It is checked whole before
@@ -29,6 +30,7 @@ impl Env {
             &mut self.dynamics.activation,
             &mut self.dynamics.bodies.active,
         );
+        self.refresh_observation();
         Ok(())
     }
 }

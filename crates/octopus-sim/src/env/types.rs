@@ -2,23 +2,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::task::TaskState;
-
-/// Per-reset overrides of the scene's initial conditions.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ResetOptions {
-    /// Radians added to the scene's base angle (the arm turns rigidly about the base centre);
-    /// replaces the scene's randomised angle.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base_angle: Option<f64>,
-    /// Initial food positions, one per piece; replace the scene's (randomised) positions.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub food_positions: Option<Vec<[f64; 2]>>,
-    /// Target positions, one per target; replace the scene's (randomised) positions.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub target_positions: Option<Vec<[f64; 2]>>,
-}
+// NOTE: the records a task reads and writes are defined with the tasks, below the env;
+// they are re-exported here, where users of the env look for them.
+pub use crate::task::{EndReason, ResetOptions, StepInfo, TaskState};
 
 /// What a reset reports besides the observation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -27,34 +13,6 @@ pub struct ResetInfo {
     pub seed: u64,
     /// Episodes started since that seed was given (0 for the first).
     pub episode: u64,
-}
-
-/// Why an episode ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum EndReason {
-    /// Every piece of food was eaten (terminated).
-    AllFoodEaten,
-    /// The root objective was accomplished (terminated).
-    ObjectiveAccomplished,
-    /// The time limit was reached (truncated).
-    TimeLimit,
-    /// The state became non-finite or exceeded the scene's bound (terminated); the state is
-    /// the last good one.
-    Diverged,
-}
-
-/// Everything a step reports besides the observation.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct StepInfo {
-    /// Actions taken in this episode, this one included.
-    pub elapsed_steps: u64,
-    /// Food pieces eaten in this step.
-    pub eaten: Vec<usize>,
-    /// Targets (depth-first file order) hit in this step.
-    pub targets_hit: Vec<usize>,
-    /// Set when the episode ended in this step.
-    pub reason: Option<EndReason>,
 }
 
 /// The result of a step.

@@ -114,6 +114,7 @@ impl ArmGenerator {
                     position: [2.0 / 3.0 * self.length, -0.25 * self.length],
                     reward: 10.0,
                 }),
+                observe_targets: false,
             }),
             arm: self.arm(),
         }

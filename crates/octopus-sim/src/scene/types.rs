@@ -6,6 +6,11 @@ use serde::{Deserialize, Serialize};
 use crate::constants::Constants;
 use crate::laws::{LawOverrides, Laws, Variant};
 
+// NOTE: the task descriptions live with their tasks (one file each) and randomisation below
+// both; a scene holds them, so they are re-exported where scene users look for them.
+pub use crate::randomization::{OffsetBox, Randomization};
+pub use crate::task::{Food, FoodTask, Mouth, Objective, Target, TargetTask, TaskSpec};
+
 /// Everything an environment is built from: model variant, constants, arm, task, integrator and
 /// randomisation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -53,20 +58,14 @@ impl Scene {
         self.arm.pairs.len().saturating_sub(1)
     }
 
-    /// Number of food pieces (zero for a target task).
+    /// Number of food pieces (the point masses the task adds to the arm's world).
     pub fn food_count(&self) -> usize {
-        match &self.task {
-            TaskSpec::Food(f) => f.food.len(),
-            TaskSpec::Target(_) => 0,
-        }
+        self.task.bodies().len()
     }
 
-    /// Number of targets in the objective tree (zero for a food task).
+    /// Number of targets (the positions `ResetOptions::target_positions` replaces).
     pub fn target_count(&self) -> usize {
-        match &self.task {
-            TaskSpec::Food(_) => 0,
-            TaskSpec::Target(t) => t.objective.target_count(),
-        }
+        self.task.target_count()
     }
 }
 
@@ -193,174 +192,4 @@ impl Default for IntegratorSpec {
             atol: None,
         }
     }
-}
-
-/// The task the agent is rewarded for.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "kind", rename_all = "snake_case")]
-pub enum TaskSpec {
-    /// Bring food into the mouth.
-    Food(FoodTask),
-    /// Touch targets with the arm.
-    Target(TargetTask),
-}
-
-impl TaskSpec {
-    /// Actions per episode before truncation.
-    pub fn time_limit(&self) -> u64 {
-        match self {
-            TaskSpec::Food(f) => f.time_limit,
-            TaskSpec::Target(t) => t.time_limit,
-        }
-    }
-
-    /// Reward of a step that achieves nothing.
-    pub fn step_reward(&self) -> f64 {
-        match self {
-            TaskSpec::Food(f) => f.step_reward,
-            TaskSpec::Target(t) => t.step_reward,
-        }
-    }
-}
-
-/// Food task: each piece pays its reward when it lies inside the mouth at the end of an action.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FoodTask {
-    /// Actions per episode before truncation.
-    pub time_limit: u64,
-    /// Reward of a step in which nothing is eaten.
-    pub step_reward: f64,
-    /// The mouth: an immaterial elliptic region.
-    pub mouth: Mouth,
-    /// Food pieces, in observation order.
-    pub food: Vec<Food>,
-}
-
-/// An axis-aligned open ellipse.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Mouth {
-    /// Centre.
-    pub center: [f64; 2],
-    /// Semi-axes along x and y, positive.
-    pub radii: [f64; 2],
-}
-
-impl Mouth {
-    /// True when `p` lies strictly inside the ellipse.
-    pub fn contains(&self, p: [f64; 2]) -> bool {
-        let dx = (p[0] - self.center[0]) / self.radii[0];
-        let dy = (p[1] - self.center[1]) / self.radii[1];
-        dx * dx + dy * dy < 1.0
-    }
-}
-
-/// A piece of food: a point mass under every environment force.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Food {
-    /// Mass, positive.
-    pub mass: f64,
-    /// Initial position.
-    pub position: [f64; 2],
-    /// Initial velocity (default: at rest).
-    #[serde(default)]
-    pub velocity: [f64; 2],
-    /// Reward paid when eaten.
-    pub reward: f64,
-}
-
-/// Target task: touch immaterial target points in the order an objective tree prescribes.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TargetTask {
-    /// Actions per episode before truncation.
-    pub time_limit: u64,
-    /// Reward of a step in which no target is hit.
-    pub step_reward: f64,
-    /// The objective tree.
-    pub objective: Objective,
-}
-
-/// An objective: a target, or a sequence or choice of objectives (nesting allowed).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Objective {
-    /// A target point, hit when it lies inside any compartment.
-    Target(Target),
-    /// Children in order; each pays its value when hit; done when the last is done.
-    Sequence(Vec<Objective>),
-    /// The first child hit becomes the choice; done when it is done.
-    Choice(Vec<Objective>),
-}
-
-impl Objective {
-    /// Number of targets in the tree.
-    pub fn target_count(&self) -> usize {
-        match self {
-            Objective::Target(_) => 1,
-            Objective::Sequence(c) | Objective::Choice(c) => {
-                c.iter().map(Objective::target_count).sum()
-            }
-        }
-    }
-
-    /// Every target of the tree, depth first in file order (the order of target indices).
-    pub fn targets(&self) -> Vec<&Target> {
-        let mut out = Vec::new();
-        fn walk<'a>(o: &'a Objective, out: &mut Vec<&'a Target>) {
-            match o {
-                Objective::Target(t) => out.push(t),
-                Objective::Sequence(c) | Objective::Choice(c) => {
-                    c.iter().for_each(|ch| walk(ch, out))
-                }
-            }
-        }
-        walk(self, &mut out);
-        out
-    }
-}
-
-/// A target point.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Target {
-    /// Position.
-    pub position: [f64; 2],
-    /// Reward paid when hit.
-    pub reward: f64,
-}
-
-/// Randomisation applied at every reset, drawn from the episode's seeded generator.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Randomization {
-    /// Uniform range `[lo, hi]` (radians) added to the base angle; the whole arm turns rigidly
-    /// about the base centre.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub base_angle: Option<[f64; 2]>,
-    /// Uniform offset box added to each food position independently.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub food_offset: Option<OffsetBox>,
-    /// Uniform offset box added to each target position independently.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub target_offset: Option<OffsetBox>,
-}
-
-impl Randomization {
-    /// True when nothing is randomised.
-    pub fn is_none(&self) -> bool {
-        *self == Randomization::default()
-    }
-}
-
-/// Uniform ranges for an x and a y offset.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OffsetBox {
-    /// `[lo, hi]` of the x offset.
-    pub x: [f64; 2],
-    /// `[lo, hi]` of the y offset.
-    pub y: [f64; 2],
 }

@@ -1,6 +1,7 @@
 //! Scene validation: every value a scene may hold is checked before an env is built from it, and
 //! a refusal names the field and the value.
 
+use crate::checks::{finite, finite2, interval, positive, Bounds};
 use crate::error::SceneError;
 use crate::math::{quad_area, v2};
 
@@ -128,32 +129,7 @@ impl Scene {
             ));
         }
         finite("task.step_reward", self.task.step_reward())?;
-        match &self.task {
-            TaskSpec::Food(f) => {
-                if f.food.is_empty() {
-                    return Err(SceneError::invalid(
-                        "task.food",
-                        "[]",
-                        "a food task needs at least one piece of food",
-                    ));
-                }
-                finite2("task.mouth.center", f.mouth.center)?;
-                finite2("task.mouth.radii", f.mouth.radii)?;
-                for (i, r) in f.mouth.radii.iter().enumerate() {
-                    positive(&format!("task.mouth.radii[{i}]"), *r)?;
-                }
-                for (k, food) in f.food.iter().enumerate() {
-                    let at = format!("task.food[{k}]");
-                    finite(&format!("{at}.mass"), food.mass)?;
-                    positive(&format!("{at}.mass"), food.mass)?;
-                    finite2(&format!("{at}.position"), food.position)?;
-                    finite2(&format!("{at}.velocity"), food.velocity)?;
-                    finite(&format!("{at}.reward"), food.reward)?;
-                }
-                Ok(())
-            }
-            TaskSpec::Target(t) => objective("task.objective", &t.objective),
-        }
+        self.task.validate()
     }
 
     fn validate_randomization(&self) -> Result<(), SceneError> {
@@ -168,46 +144,6 @@ impl Scene {
             if let Some(b) = b {
                 interval(&format!("randomize.{name}.x"), b.x)?;
                 interval(&format!("randomize.{name}.y"), b.y)?;
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Which values of a scene reach the observation, for [`Scene::validate_bounds`].
-struct Bounds {
-    bound: f64,
-}
-
-impl Bounds {
-    /// Refuses the bound if `value` (of `what`) lies outside `[-bound, bound]`.
-    fn holds(&self, what: impl FnOnce() -> String, value: f64) -> Result<(), SceneError> {
-        if value.abs() <= self.bound {
-            return Ok(());
-        }
-        Err(SceneError::invalid(
-            "divergence_bound",
-            format!("{:?}", self.bound),
-            format!(
-                "the observation bounds [-bound, bound] must hold every value a reset puts on \
-                 the wire, but {} is {value:?}",
-                what()
-            ),
-        ))
-    }
-
-    /// Both coordinates of `p + [lo, hi]` per axis (the extremes of a uniform offset).
-    fn holds_box(&self, what: &str, p: [f64; 2], b: Option<OffsetBox>) -> Result<(), SceneError> {
-        let b = b.unwrap_or(OffsetBox {
-            x: [0.0, 0.0],
-            y: [0.0, 0.0],
-        });
-        for (i, range) in [b.x, b.y].into_iter().enumerate() {
-            for d in range {
-                self.holds(
-                    || format!("{what}[{i}] (with its random offset {d:?})"),
-                    p[i] + d,
-                )?;
             }
         }
         Ok(())
@@ -257,73 +193,7 @@ impl Scene {
                 }
             }
         }
-        match &self.task {
-            TaskSpec::Food(f) => {
-                for (k, food) in f.food.iter().enumerate() {
-                    let at = format!("task.food[{k}]");
-                    b.holds_box(
-                        &format!("{at}.position"),
-                        food.position,
-                        self.randomize.food_offset,
-                    )?;
-                    for i in 0..2 {
-                        b.holds(|| format!("{at}.velocity[{i}]"), food.velocity[i])?;
-                    }
-                }
-            }
-            TaskSpec::Target(t) => {
-                let mut targets = Vec::new();
-                target_positions("task.objective", &t.objective, &mut targets);
-                for (at, p) in targets {
-                    b.holds_box(&format!("{at}.position"), p, self.randomize.target_offset)?;
-                }
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Every target of an objective tree with its path.
-fn target_positions(at: &str, o: &Objective, out: &mut Vec<(String, [f64; 2])>) {
-    match o {
-        Objective::Target(t) => out.push((format!("{at}.target"), t.position)),
-        Objective::Sequence(children) | Objective::Choice(children) => {
-            let kind = if matches!(o, Objective::Sequence(_)) {
-                "sequence"
-            } else {
-                "choice"
-            };
-            for (i, ch) in children.iter().enumerate() {
-                target_positions(&format!("{at}.{kind}[{i}]"), ch, out);
-            }
-        }
-    }
-}
-
-fn objective(at: &str, o: &Objective) -> Result<(), SceneError> {
-    match o {
-        Objective::Target(t) => {
-            finite2(&format!("{at}.target.position"), t.position)?;
-            finite(&format!("{at}.target.reward"), t.reward)
-        }
-        Objective::Sequence(children) | Objective::Choice(children) => {
-            let kind = if matches!(o, Objective::Sequence(_)) {
-                "sequence"
-            } else {
-                "choice"
-            };
-            if children.is_empty() {
-                return Err(SceneError::invalid(
-                    format!("{at}.{kind}"),
-                    "[]",
-                    "needs at least one objective (a target task needs targets)",
-                ));
-            }
-            for (i, ch) in children.iter().enumerate() {
-                objective(&format!("{at}.{kind}[{i}]"), ch)?;
-            }
-            Ok(())
-        }
+        self.task.validate_bounds(&self.randomize, &b)
     }
 }
 
@@ -332,37 +202,4 @@ fn node(at: &str, n: &Node) -> Result<(), SceneError> {
     positive(&format!("{at}.mass"), n.mass)?;
     finite2(&format!("{at}.position"), n.position)?;
     finite2(&format!("{at}.velocity"), n.velocity)
-}
-
-fn finite(field: &str, value: f64) -> Result<(), SceneError> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(SceneError::invalid(field, value, "must be a finite number"))
-    }
-}
-
-fn finite2(field: &str, value: [f64; 2]) -> Result<(), SceneError> {
-    finite(&format!("{field}[0]"), value[0])?;
-    finite(&format!("{field}[1]"), value[1])
-}
-
-fn positive(field: &str, value: f64) -> Result<(), SceneError> {
-    if value > 0.0 {
-        Ok(())
-    } else {
-        Err(SceneError::invalid(field, value, "must be positive"))
-    }
-}
-
-fn interval(field: &str, range: [f64; 2]) -> Result<(), SceneError> {
-    finite2(field, range)?;
-    if range[0] > range[1] {
-        return Err(SceneError::invalid(
-            field,
-            format!("{range:?}"),
-            "lower bound exceeds upper bound",
-        ));
-    }
-    Ok(())
 }

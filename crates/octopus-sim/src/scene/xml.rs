@@ -337,6 +337,7 @@ fn target_task(el: &Element) -> Result<TaskSpec, SceneError> {
         time_limit,
         step_reward,
         objective: objective(root)?,
+        observe_targets: false,
     }))
 }
 
