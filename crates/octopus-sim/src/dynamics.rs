@@ -15,8 +15,7 @@ use crate::bodies::{Bodies, Layout};
 use crate::forces::*;
 use crate::integrators::{ActionProgress, CoordinateRun, Integrator, OdeSystem, Sparsity};
 use crate::kernel::ArmKernel;
-use crate::laws::{FrictionLaw, MuscleLaw, Variant};
-use crate::math::{quad_area, v2};
+use crate::math::{v2, Vec2};
 use crate::scene::Scene;
 
 /// The model of one scene: particles, force terms, base and muscle activations.
@@ -101,129 +100,33 @@ impl Dynamics {
             mass[layout.food(k)] = f.mass;
         }
         let laws = scene.resolved_laws();
-        let k = &scene.constants;
-        let pos = |i: usize| {
-            if i < layout.food(0) {
-                let j = i % (c + 1);
-                v2(if i <= c {
-                    pairs[j].upper.position
+        let food0 = layout.food(0);
+        let positions: Vec<Vec2> = (0..layout.particles())
+            .map(|i| {
+                if i < food0 {
+                    let j = i % (c + 1);
+                    v2(if i <= c {
+                        pairs[j].upper.position
+                    } else {
+                        pairs[j].lower.position
+                    })
                 } else {
-                    pairs[j].lower.position
-                })
-            } else {
-                v2(food[i - layout.food(0)].position)
-            }
-        };
-
-        let mut terms = Vec::new();
-        let compartments: Vec<Compartment> = (1..=c)
-            .map(|j| {
-                let corners = [
-                    layout.upper(j - 1),
-                    layout.upper(j),
-                    layout.lower(j),
-                    layout.lower(j - 1),
-                ];
-                let [d, dt, tv, v] = corners.map(pos);
-                Compartment {
-                    corners,
-                    desired_area: quad_area(d, dt, tv, v),
+                    v2(food[i - food0].position)
                 }
             })
             .collect();
-        if full || k.pressure != 0.0 {
-            terms.push(ForceTerm::Pressure(Pressure {
-                law: laws.pressure,
-                k: k.pressure,
-                compartments,
-            }));
-        }
-
-        let mut muscles = Vec::with_capacity(3 * c);
-        for j in 1..=c {
-            let width = (pos(layout.upper(j)) - pos(layout.lower(j))).norm();
-            let ends = [
-                (layout.upper(j - 1), layout.upper(j), true),
-                (layout.upper(j), layout.lower(j), false),
-                (layout.lower(j), layout.lower(j - 1), true),
-            ];
-            for (m, (a, b, longitudinal)) in ends.into_iter().enumerate() {
-                let rest = (pos(b) - pos(a)).norm();
-                let coeff = match laws.muscle {
-                    MuscleLaw::Plain => {
-                        MuscleCoefficients::plain(k.muscle_active, k.muscle_passive)
-                    }
-                    MuscleLaw::ScaledDamped => MuscleCoefficients::legacy(
-                        [k.muscle_active, k.muscle_passive, k.muscle_damping],
-                        longitudinal,
-                        rest,
-                        width,
-                    ),
-                };
-                muscles.push(Muscle {
-                    a,
-                    b,
-                    rest,
-                    action: 3 * (j - 1) + m,
-                    k: coeff,
-                });
-            }
-        }
-        let limp = muscles
-            .iter()
-            .all(|m| m.k.active == 0.0 && m.k.passive == 0.0 && m.k.damping == 0.0);
-        if full || !limp {
-            terms.push(ForceTerm::Muscles(Muscles {
-                min_length: k.muscle_min_length,
-                muscles,
-            }));
-        }
-
-        match laws.friction {
-            FrictionLaw::Isotropic if full || k.fluid_friction != 0.0 => {
-                terms.push(ForceTerm::IsotropicFriction(IsotropicFriction {
-                    k: k.fluid_friction,
-                    particles: (0..layout.particles()).collect(),
-                }))
-            }
-            FrictionLaw::Anisotropic
-                if full || k.friction_tangential != 0.0 || k.friction_perpendicular != 0.0 =>
-            {
-                let arm = (1..=c)
-                    .flat_map(|j| {
-                        [
-                            (layout.upper(j), layout.upper(j - 1)),
-                            (layout.lower(j), layout.lower(j - 1)),
-                        ]
-                    })
-                    .collect();
-                terms.push(ForceTerm::AnisotropicFriction(AnisotropicFriction {
-                    k_t: k.friction_tangential,
-                    k_n: k.friction_perpendicular,
-                    arm,
-                    food: (0..layout.food).map(|f| layout.food(f)).collect(),
-                }))
-            }
-            _ => {}
-        }
-        let (kr, pr, tr) = (
-            k.repulsion_constant,
-            k.repulsion_power,
-            k.repulsion_threshold,
-        );
-        if full {
-            terms.push(ForceTerm::Repulsion(Repulsion::all_pairs(kr, pr, tr)));
-        } else if kr != 0.0 {
-            terms.push(ForceTerm::Repulsion(Repulsion::new(kr, pr, tr)));
-        }
-        let (g, surface) = (k.gravity, k.surface_level);
-        // NOTE: the legacy model keeps gravity and buoyancy apart so that its arithmetic, and
-        // so its pinned trajectories, stay as they were (see `forces::weight`).
-        if full || (g != 0.0 && scene.variant == Variant::Legacy) {
-            terms.push(ForceTerm::Gravity(Gravity { g }));
-            terms.push(ForceTerm::Buoyancy(Buoyancy { g, surface }));
-        } else if g != 0.0 {
-            terms.push(ForceTerm::Weight(NetWeight { g, surface }));
+        let pos = |i: usize| positions[i];
+        let parts = TermInputs {
+            layout,
+            positions: &positions,
+            laws,
+            constants: &scene.constants,
+            variant: scene.variant,
+            full,
+        };
+        let mut terms = Vec::new();
+        for assemble in TERMS {
+            assemble(&parts, &mut terms);
         }
 
         let base = Base::new(
@@ -399,6 +302,7 @@ impl OdeSystem for Arrays<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::laws::Variant;
     use crate::scene::ArmGenerator;
     use rand::{Rng, SeedableRng};
 

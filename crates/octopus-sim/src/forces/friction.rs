@@ -5,7 +5,9 @@
 //! across it (`k_n`), each part with the quadratic law; the base pair has none; food is isotropic
 //! with `k_n`.
 
+use super::{ForceTerm, TermInputs};
 use crate::bodies::Bodies;
+use crate::laws::FrictionLaw;
 
 /// Isotropic quadratic friction.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +73,41 @@ impl AnisotropicFriction {
 }
 
 /// Kinetic-energy power of friction, `Σ f·v` (never positive), for tests.
+/// Assembles the friction of the scene's law: isotropic on every particle, or the legacy
+/// anisotropic friction on the arm with isotropic friction on the food (left out when its
+/// coefficients are zero, unless every term is wanted).
+pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
+    let (layout, k, full) = (a.layout, a.constants, a.full);
+    let c = layout.compartments;
+    match a.laws.friction {
+        FrictionLaw::Isotropic if full || k.fluid_friction != 0.0 => {
+            terms.push(ForceTerm::IsotropicFriction(IsotropicFriction {
+                k: k.fluid_friction,
+                particles: (0..layout.particles()).collect(),
+            }))
+        }
+        FrictionLaw::Anisotropic
+            if full || k.friction_tangential != 0.0 || k.friction_perpendicular != 0.0 =>
+        {
+            let arm = (1..=c)
+                .flat_map(|j| {
+                    [
+                        (layout.upper(j), layout.upper(j - 1)),
+                        (layout.lower(j), layout.lower(j - 1)),
+                    ]
+                })
+                .collect();
+            terms.push(ForceTerm::AnisotropicFriction(AnisotropicFriction {
+                k_t: k.friction_tangential,
+                k_n: k.friction_perpendicular,
+                arm,
+                food: (0..layout.food).map(|f| layout.food(f)).collect(),
+            }))
+        }
+        _ => {}
+    }
+}
+
 #[cfg(test)]
 pub(crate) fn power(b: &Bodies) -> f64 {
     b.force.iter().zip(&b.vel).map(|(f, v)| f.dot(v)).sum()

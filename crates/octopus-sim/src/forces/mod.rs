@@ -1,4 +1,22 @@
 //! The force terms, one law per file, and the list of terms a scene is built with.
+//!
+//! Each term's file holds its law, evaluated item by item (the reference the compiled kernels
+//! are pinned to), and its `assemble`: the term as a scene needs it, or nothing when the
+//! scene's constants make it vanish. [`TERMS`] lists the assemblers in application order, and
+//! each term says which kernel [`Stage`] it is compiled into.
+//!
+//! # How to add a term
+//! 1. `forces/<name>.rs`: the term's struct with `apply(&self, b: &mut Bodies)` and
+//!    `pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>)`; declare the module
+//!    here and add a variant to [`ForceTerm`] (its `apply`, `name` and `stage`).
+//! 2. Register it: one entry in [`TERMS`], at its place in the application order (the order
+//!    of the floating-point sums, so it is part of every pinned result).
+//! 3. Its constants: one line each in the `constants!` table (`constants.rs`: name, unit,
+//!    default and 2006 name); a sign rule, if any, in `scene/validate.rs`.
+//! 4. Until the compiled kernels learn it (`kernel/`: a [`Stage`] and the lane code), a scene
+//!    with the term falls back to the reference terms: `ArmKernel::compile` returns `None` for
+//!    a term it has no stage for, and the env then evaluates [`ForceTerm::apply`] item by item,
+//!    with the same results.
 
 pub mod base;
 pub mod buoyancy;
@@ -18,7 +36,54 @@ pub use pressure::{Compartment, Pressure};
 pub use repulsion::Repulsion;
 pub use weight::NetWeight;
 
-use crate::bodies::Bodies;
+use crate::bodies::{Bodies, Layout};
+use crate::constants::Constants;
+use crate::laws::{Laws, Variant};
+use crate::math::Vec2;
+
+/// What a term is assembled from.
+pub(crate) struct TermInputs<'a> {
+    /// The particles' layout.
+    pub layout: Layout,
+    /// Every particle's initial position (the scene's geometry: rest lengths and areas).
+    pub positions: &'a [Vec2],
+    /// The laws the terms follow.
+    pub laws: Laws,
+    /// The scene's constants.
+    pub constants: &'a Constants,
+    /// The model variant.
+    pub variant: Variant,
+    /// Every term, whatever its constants (the unpruned reference).
+    pub full: bool,
+}
+
+/// Assembles one term (or nothing) for a scene.
+pub(crate) type Assembler = fn(&TermInputs, &mut Vec<ForceTerm>);
+
+/// The registered terms' assemblers, in application order.
+pub(crate) const TERMS: [Assembler; 5] = [
+    pressure::assemble,
+    muscle::assemble,
+    friction::assemble,
+    repulsion::assemble,
+    weight::assemble,
+];
+
+/// The stage of the compiled kernels a term is evaluated in. The kernels run the stages in
+/// this order, each at most once, which must be the terms' application order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Stage {
+    /// Compartment pressure, on the ladder of node pairs.
+    Pressure,
+    /// The three muscles of each compartment, on the ladder.
+    Muscles,
+    /// Fluid friction (either law), on the ladder and the food.
+    Friction,
+    /// Repulsion, by the kernels' own sort-and-sweep.
+    Repulsion,
+    /// Gravity and buoyancy (net or as a pair).
+    Weight,
+}
 
 /// One force term, as assembled for a scene. A term that a scene does not need is simply not
 /// in its list.
@@ -55,6 +120,17 @@ impl ForceTerm {
             ForceTerm::Gravity(t) => t.apply(b),
             ForceTerm::Buoyancy(t) => t.apply(b),
             ForceTerm::Weight(t) => t.apply(b),
+        }
+    }
+
+    /// The kernel stage the term is compiled into.
+    pub fn stage(&self) -> Stage {
+        match self {
+            ForceTerm::Pressure(_) => Stage::Pressure,
+            ForceTerm::Muscles(_) => Stage::Muscles,
+            ForceTerm::IsotropicFriction(_) | ForceTerm::AnisotropicFriction(_) => Stage::Friction,
+            ForceTerm::Repulsion(_) => Stage::Repulsion,
+            ForceTerm::Gravity(_) | ForceTerm::Buoyancy(_) | ForceTerm::Weight(_) => Stage::Weight,
         }
     }
 

@@ -6,7 +6,9 @@
 //! constants as they are and no damping; the legacy model scales them per muscle (see
 //! [`MuscleCoefficients::legacy`]) and damps.
 
+use super::{ForceTerm, TermInputs};
 use crate::bodies::Bodies;
+use crate::laws::MuscleLaw;
 
 /// Per-muscle coefficients.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -101,6 +103,52 @@ impl Muscles {
             b.force[m.a] += dir * f;
             b.force[m.b] -= dir * f;
         }
+    }
+}
+
+/// Assembles the three muscles of every compartment (dorsal, transversal, ventral) at their
+/// rest lengths in the scene's geometry (left out when every coefficient is zero, unless every
+/// term is wanted).
+pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
+    let (layout, k, law, full) = (a.layout, a.constants, a.laws.muscle, a.full);
+    let pos = |i: usize| a.positions[i];
+    let c = layout.compartments;
+    let mut muscles = Vec::with_capacity(3 * c);
+    for j in 1..=c {
+        let width = (pos(layout.upper(j)) - pos(layout.lower(j))).norm();
+        let ends = [
+            (layout.upper(j - 1), layout.upper(j), true),
+            (layout.upper(j), layout.lower(j), false),
+            (layout.lower(j), layout.lower(j - 1), true),
+        ];
+        for (m, (a, b, longitudinal)) in ends.into_iter().enumerate() {
+            let rest = (pos(b) - pos(a)).norm();
+            let coeff = match law {
+                MuscleLaw::Plain => MuscleCoefficients::plain(k.muscle_active, k.muscle_passive),
+                MuscleLaw::ScaledDamped => MuscleCoefficients::legacy(
+                    [k.muscle_active, k.muscle_passive, k.muscle_damping],
+                    longitudinal,
+                    rest,
+                    width,
+                ),
+            };
+            muscles.push(Muscle {
+                a,
+                b,
+                rest,
+                action: 3 * (j - 1) + m,
+                k: coeff,
+            });
+        }
+    }
+    let limp = muscles
+        .iter()
+        .all(|m| m.k.active == 0.0 && m.k.passive == 0.0 && m.k.damping == 0.0);
+    if full || !limp {
+        terms.push(ForceTerm::Muscles(Muscles {
+            min_length: k.muscle_min_length,
+            muscles,
+        }));
     }
 }
 

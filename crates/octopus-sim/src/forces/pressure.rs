@@ -5,6 +5,7 @@
 //! Legacy: magnitude `sgn(A) sgn(P) sqrt(|P|)` with `P = k_p (|A| − |A_des|)`, along the two
 //! unnormalised rotated edges.
 
+use super::{ForceTerm, TermInputs};
 use crate::bodies::Bodies;
 use crate::laws::PressureLaw;
 use crate::math::{quad_area, rot_cw, sgn};
@@ -69,6 +70,34 @@ impl Pressure {
                 }
             }
         }
+    }
+}
+
+/// Assembles pressure in every compartment, at the scene's geometry's areas (left out when
+/// `k_p` is zero, unless every term is wanted).
+pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
+    let (layout, pos) = (a.layout, |i: usize| a.positions[i]);
+    let compartments: Vec<Compartment> = (1..=layout.compartments)
+        .map(|j| {
+            let corners = [
+                layout.upper(j - 1),
+                layout.upper(j),
+                layout.lower(j),
+                layout.lower(j - 1),
+            ];
+            let [d, dt, tv, v] = corners.map(pos);
+            Compartment {
+                corners,
+                desired_area: quad_area(d, dt, tv, v),
+            }
+        })
+        .collect();
+    if a.full || a.constants.pressure != 0.0 {
+        terms.push(ForceTerm::Pressure(Pressure {
+            law: a.laws.pressure,
+            k: a.constants.pressure,
+            compartments,
+        }));
     }
 }
 

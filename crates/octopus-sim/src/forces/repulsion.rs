@@ -1,6 +1,7 @@
 //! Inter-particle repulsion: `k_r / d^{p_r}` along the separation, for every pair of active
 //! particles (arm and food) closer than `T_r`.
 
+use super::{ForceTerm, TermInputs};
 use crate::bodies::Bodies;
 
 /// Pairwise repulsion with a sort-and-sweep broad phase.
@@ -137,6 +138,22 @@ impl Repulsion {
                 }
             }
         }
+    }
+}
+
+/// Assembles repulsion with its broad phase (left out when `k_r` is zero); every pair, with
+/// no broad phase, when every term is wanted.
+pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
+    let k = a.constants;
+    let (kr, pr, tr) = (
+        k.repulsion_constant,
+        k.repulsion_power,
+        k.repulsion_threshold,
+    );
+    if a.full {
+        terms.push(ForceTerm::Repulsion(Repulsion::all_pairs(kr, pr, tr)));
+    } else if kr != 0.0 {
+        terms.push(ForceTerm::Repulsion(Repulsion::new(kr, pr, tr)));
     }
 }
 

@@ -7,7 +7,9 @@
 //! is not always `F`, and its square-root pressure amplifies that last-bit difference to
 //! `1e-1` within 100 actions (measured), which would move the pinned legacy trajectories.
 
+use super::{Buoyancy, ForceTerm, Gravity, TermInputs};
 use crate::bodies::Bodies;
+use crate::laws::Variant;
 
 /// Gravity plus buoyancy.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,6 +28,20 @@ impl NetWeight {
                 b.force[i].y += (-self.g) * b.mass[i];
             }
         }
+    }
+}
+
+/// Assembles gravity and buoyancy: as this net weight, or as two terms for the legacy model
+/// and when every term is wanted (nothing when `a_g` is zero).
+pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
+    let (g, surface) = (a.constants.gravity, a.constants.surface_level);
+    // NOTE: the legacy model keeps gravity and buoyancy apart so that its arithmetic, and so
+    // its pinned trajectories, stay as they were (see the module doc).
+    if a.full || (g != 0.0 && a.variant == Variant::Legacy) {
+        terms.push(ForceTerm::Gravity(Gravity { g }));
+        terms.push(ForceTerm::Buoyancy(Buoyancy { g, surface }));
+    } else if g != 0.0 {
+        terms.push(ForceTerm::Weight(NetWeight { g, surface }));
     }
 }
 

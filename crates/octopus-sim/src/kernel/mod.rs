@@ -21,6 +21,20 @@
 //!
 //! The kernels are compiled twice, for plain x86-64 and for AVX2, chosen when the processor
 //! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
+//!
+//! # How to add a term
+//! A new term first works without the kernels: [`ArmKernel::compile`] refuses a term it has
+//! no stage for, and the scene runs on the reference terms (see `forces` for the term's own
+//! file and registration). To make it fast:
+//! 1. give it a [`Stage`] (in `forces/mod.rs`, at its place in the application order) and
+//!    return it from `ForceTerm::stage`;
+//! 2. write its lane code: on the ladder (`ladder.rs`, for terms of compartments and node
+//!    pairs, adding into each node's sum where the reference adds) or a kernel file of its
+//!    own like `repulsion.rs` and `weight.rs`, with the reference's operations in the
+//!    reference's order, and call it from the evaluation at its stage;
+//! 3. take it in `compile`'s `match` (the term's data into the kernel's arrays);
+//! 4. pin it: `tests/pruning.rs` compares compiled and reference evaluations bit for bit,
+//!    and `tests/golden.rs` the trajectories.
 
 mod arrays;
 mod compartment;
@@ -34,7 +48,7 @@ pub(crate) mod vector;
 mod weight;
 
 use crate::bodies::Layout;
-use crate::forces::{Base, ForceTerm};
+use crate::forces::{Base, ForceTerm, Stage};
 use crate::math::Vec2;
 use vector::CoordinateRun;
 
@@ -167,54 +181,55 @@ impl ArmKernel {
             ],
             p,
         };
-        // Each stage may appear once, in this order.
-        let mut stage = 0;
+        // Each stage may appear once, in the order of `Stage` (each term says its stage).
+        let mut last: Option<Stage> = None;
         let mut i = 0;
         while i < terms.len() {
             let next = terms.get(i + 1);
-            let (s, used) = match &terms[i] {
+            let used = match &terms[i] {
                 ForceTerm::Pressure(t) => {
                     k.ladder.set_pressure(&layout, t)?;
-                    (1, 1)
+                    1
                 }
                 ForceTerm::Muscles(t) => {
                     k.ladder.set_muscles(&layout, t)?;
-                    (2, 1)
+                    1
                 }
                 ForceTerm::IsotropicFriction(t) => {
                     t.particles.iter().copied().eq(0..n).then_some(())?;
                     k.ladder.set_isotropic(t.k);
                     k.food_friction = Some(-t.k);
-                    (3, 1)
+                    1
                 }
                 ForceTerm::AnisotropicFriction(t) => {
                     k.ladder.set_friction(&layout, t)?;
                     let food = (0..layout.food).map(|f| layout.food(f));
                     t.food.iter().copied().eq(food).then_some(())?;
                     k.food_friction = Some(-t.k_n);
-                    (3, 1)
+                    1
                 }
                 ForceTerm::Repulsion(t) => {
                     k.repulsion = Some(SweepRepulsion::compile(t, &slots, len)?);
-                    (4, 1)
+                    1
                 }
                 ForceTerm::Weight(t) => {
                     k.weight = Some(Weight::net(t, &padded));
-                    (5, 1)
+                    1
                 }
                 ForceTerm::Gravity(g) => match next {
                     Some(ForceTerm::Buoyancy(b)) if b.g == g.g => {
                         k.weight = Some(Weight::separate(b, &padded));
-                        (5, 2)
+                        2
                     }
                     _ => return None,
                 },
                 ForceTerm::Buoyancy(_) => return None,
             };
-            if s <= stage {
+            let stage = terms[i].stage();
+            if last.is_some_and(|l| stage <= l) {
                 return None;
             }
-            stage = s;
+            last = Some(stage);
             i += used;
         }
         Some(k)
