@@ -40,8 +40,11 @@ const BAND_NS_PER_UNIT: f64 = 2.5;
 /// The estimated cost of an env of one scene.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnvCost {
-    /// Length of the state and observation vector.
+    /// Length of the state vector (the 2006 observation).
     pub state_len: usize,
+    /// Length of the observation: the state, then what the task appends (e.g. the target
+    /// positions of a target task with `observe_targets`).
+    pub observation_len: usize,
     /// Length of the action vector.
     pub action_len: usize,
     /// Particles (nodes and food).
@@ -78,11 +81,16 @@ impl EnvCost {
             IntegratorKind::SymplecticEuler => (true, 1),
             IntegratorKind::Dopri5 | IntegratorKind::Ros2 => (false, 0),
         };
+        // An env keeps an observation buffer of its own only when the task appends values.
+        let appended = scene.task.observation_names().len() as u64;
+        let observation = if appended > 0 { 8 * (n + appended) } else { 0 };
         let clone_bytes = BASE_BYTES
+            + observation
             + n * CLONE_BYTES_PER_ELEMENT
             + own
             + crate::kernel::extra_heap_bytes(layout, stage_vectors, arrays);
-        let fresh_bytes = clone_bytes + FRESH_BASE_BYTES + n * FRESH_BYTES_PER_ELEMENT + shared;
+        let fresh_bytes =
+            clone_bytes + FRESH_BASE_BYTES + (n + appended) * FRESH_BYTES_PER_ELEMENT + shared;
         let evaluation = EVALUATION_NS + EVALUATION_NS_PER_PARTICLE * particles as f64;
         let ns_per_integrator_step = match spec.method {
             IntegratorKind::Rk4 => 4.0 * evaluation,
@@ -101,6 +109,7 @@ impl EnvCost {
         };
         EnvCost {
             state_len: layout.state_len(),
+            observation_len: layout.state_len() + appended as usize,
             action_len: 3 * layout.compartments,
             particles,
             fresh_bytes,

@@ -11,8 +11,10 @@
 //!    here and add a variant to [`ForceTerm`] (its `apply`, `name` and `stage`).
 //! 2. Register it: one entry in [`TERMS`], at its place in the application order (the order
 //!    of the floating-point sums, so it is part of every pinned result).
-//! 3. Its constants: one line each in the `constants!` table (`constants.rs`: name, unit,
-//!    default and 2006 name); a sign rule, if any, in `scene/validate.rs`.
+//! 3. Its constants (`constants.rs`): a field of `Constants` with its unit and default, the
+//!    default in `Default`, and its name in the list below them; its 2006 name, if the 2006
+//!    program had it, in `XML_CONSTANT_NAMES` (`scene/xml.rs`); a sign rule, if any, in
+//!    `scene/validate.rs`.
 //! 4. Until the compiled kernels learn it (`kernel/`: a [`Stage`] and the lane code), a scene
 //!    with the term falls back to the reference terms: `ArmKernel::compile` returns `None` for
 //!    a term it has no stage for, and the env then evaluates [`ForceTerm::apply`] item by item,
