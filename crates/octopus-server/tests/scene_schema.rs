@@ -32,6 +32,7 @@ fn full_scenes() -> Vec<Scene> {
     if let TaskSpec::Target(t) = &mut target.task {
         let leaf = t.objective.clone();
         t.objective = Objective::Choice(vec![Objective::Sequence(vec![leaf.clone()]), leaf]);
+        t.observe_targets = true;
     }
     let mut food = Scene::builtin("legacy-food").unwrap();
     food.randomize = target.randomize;
