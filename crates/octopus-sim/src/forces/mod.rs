@@ -15,10 +15,10 @@
 //!    default in `Default`, and its name in the list below them; its 2006 name, if the 2006
 //!    program had it, in `XML_CONSTANT_NAMES` (`scene/xml.rs`); a sign rule, if any, in
 //!    `scene/validate.rs`.
-//! 4. Until the compiled kernels learn it (`kernel/`: a [`Stage`] and the lane code), a scene
-//!    with the term falls back to the reference terms: `ArmKernel::compile` returns `None` for
-//!    a term it has no stage for, and the env then evaluates [`ForceTerm::apply`] item by item,
-//!    with the same results.
+//! 4. Until the compiled kernels learn it (`kernel/mod.rs`, "How to add a term" there), a
+//!    `ForceTerm::<Name>(_) => return None` arm in `ArmKernel::compile`: a scene with the term
+//!    is then not compiled and runs on the reference terms ([`ForceTerm::apply`], item by
+//!    item, the same results), and a batch steps its environments one after another.
 
 pub mod base;
 pub mod buoyancy;

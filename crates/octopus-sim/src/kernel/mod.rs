@@ -23,9 +23,9 @@
 //! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
 //!
 //! # How to add a term
-//! A new term first works without the kernels: [`ArmKernel::compile`] refuses a term it has
-//! no stage for, and the scene runs on the reference terms (see `forces` for the term's own
-//! file and registration). To make it fast:
+//! A new term first works without the kernels: an arm `ForceTerm::<Name>(_) => return None`
+//! in [`ArmKernel::compile`] leaves a scene with the term uncompiled, and it runs on the
+//! reference terms (see `forces` for the term's own file and registration). To make it fast:
 //! 1. give it a [`Stage`] (in `forces/mod.rs`, at its place in the application order) and
 //!    return it from `ForceTerm::stage`;
 //! 2. write its lane code: on the ladder (`ladder.rs`, for terms of compartments and node
