@@ -7,7 +7,6 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressStyle};
-use octopus_sim::scene::TaskSpec;
 use octopus_sim::{Env, ResetOptions, Scene, SceneError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -52,19 +51,8 @@ impl From<std::io::Error> for BenchError {
 /// is no time limit, so a benchmark measures the physics and nothing else.
 pub(crate) fn endless(name: &str) -> Result<Scene, BenchError> {
     let mut scene = Scene::builtin(name)?;
-    match &mut scene.task {
-        TaskSpec::Food(f) => {
-            f.time_limit = u64::MAX;
-            f.mouth.center = [1e6, 1e6];
-        }
-        TaskSpec::Target(t) => {
-            t.time_limit = u64::MAX;
-            t.objective = octopus_sim::scene::Objective::Target(octopus_sim::scene::Target {
-                position: [1e6, 1e6],
-                reward: 0.0,
-            });
-        }
-    }
+    *scene.task.time_limit_mut() = u64::MAX;
+    scene.task.make_endless();
     Ok(scene)
 }
 

@@ -2,7 +2,7 @@
 
 use std::io::Write;
 
-use octopus_sim::scene::{SceneCatalogue, TaskSpec, MAX_GENERATED_COMPARTMENTS};
+use octopus_sim::scene::{SceneCatalogue, MAX_GENERATED_COMPARTMENTS};
 use octopus_sim::{Scene, Variant};
 
 use crate::args::ScenesArgs;
@@ -18,10 +18,7 @@ pub fn variant_name(v: Variant) -> &'static str {
 
 /// One line about a scene: task, size, model.
 pub fn summary(scene: &Scene) -> String {
-    let task = match &scene.task {
-        TaskSpec::Food(f) => format!("food task ({} pieces)", f.food.len()),
-        TaskSpec::Target(t) => format!("target task ({} targets)", t.objective.target_count()),
-    };
+    let task = scene.task.summary();
     let c = scene.compartments();
     format!(
         "{task}, {c} compartments ({} actions), {} model, time limit {}",

@@ -3,7 +3,7 @@
 use std::io::BufRead;
 
 use octopus_record::{replay, Event, Verdict};
-use octopus_sim::scene::{Mouth, TaskSpec};
+use octopus_sim::scene::Mouth;
 use octopus_sim::Env;
 
 use crate::RenderError;
@@ -119,10 +119,8 @@ pub fn load<R: BufRead>(input: R, number: u64) -> Result<Episode, RenderError> {
 fn setting_of(env: &Env) -> Setting {
     let scene = env.scene();
     let base = env.dynamics().base;
-    let (mouth, food_rewards) = match &scene.task {
-        TaskSpec::Food(f) => (Some(f.mouth), f.food.iter().map(|x| x.reward).collect()),
-        TaskSpec::Target(_) => (None, Vec::new()),
-    };
+    let mouth = scene.task.region();
+    let food_rewards = scene.task.bodies().iter().map(|x| x.reward).collect();
     Setting {
         scene: scene.name.clone(),
         surface: (scene.constants.gravity != 0.0).then_some(scene.constants.surface_level),

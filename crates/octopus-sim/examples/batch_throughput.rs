@@ -11,25 +11,13 @@
 
 use std::time::Instant;
 
-use octopus_sim::scene::{Objective, Target, TaskSpec};
 use octopus_sim::{Env, EnvBatch, ResetOptions, Scene};
 
 /// A scene that never ends by itself, so that every step is physics.
 fn endless(name: &str) -> Result<Scene, Box<dyn std::error::Error>> {
     let mut scene = Scene::builtin(name)?;
-    match &mut scene.task {
-        TaskSpec::Food(f) => {
-            f.time_limit = u64::MAX;
-            f.mouth.center = [1e6, 1e6];
-        }
-        TaskSpec::Target(t) => {
-            t.time_limit = u64::MAX;
-            t.objective = Objective::Target(Target {
-                position: [1e6, 1e6],
-                reward: 0.0,
-            });
-        }
-    }
+    *scene.task.time_limit_mut() = u64::MAX;
+    scene.task.make_endless();
     Ok(scene)
 }
 

@@ -223,10 +223,7 @@ fn scenes() -> Vec<Scene> {
     (se.integrator.step, se.integrator.steps_per_action) = (0.1, 50);
     out.push(se);
     for s in &mut out {
-        match &mut s.task {
-            TaskSpec::Food(f) => f.time_limit = 25,
-            TaskSpec::Target(t) => t.time_limit = 25,
-        }
+        *s.task.time_limit_mut() = 25;
     }
     out
 }

@@ -246,10 +246,7 @@ impl Suite {
 
 /// Lowers the task's time limit to `cap` (never raises it).
 fn cap_time_limit(task: &mut TaskSpec, cap: u64) {
-    let limit = match task {
-        TaskSpec::Food(f) => &mut f.time_limit,
-        TaskSpec::Target(t) => &mut t.time_limit,
-    };
+    let limit = task.time_limit_mut();
     *limit = (*limit).min(cap);
 }
 
