@@ -291,7 +291,7 @@ fn admit(
     let max_line = (step_line as usize).max(MAX_LINE_BYTES);
     // The connection's base reservation covers a request of the default line length.
     let line_extra = (max_line - MAX_LINE_BYTES) as u64 * PARSED_NUMBER_BYTES / JSON_NUMBER_BYTES;
-    let reply = n * (cost.state_len as u64 * (JSON_NUMBER_BYTES + 8) + 512);
+    let reply = n * (cost.observation_len as u64 * (JSON_NUMBER_BYTES + 8) + 512);
     let recorder = if recorded { 64 * 1024 } else { 0 };
     let bytes = cost.batch_bytes(count) + reply + line_extra + recorder;
     let reservation = account.reserve(bytes, &what)?;
