@@ -122,8 +122,9 @@ pub const LONG_UNIT: Duration = Duration::from_millis(2);
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Units {
     /// At most [`INLINE_UNIT`]: the first slice may run on the caller's task, beside the
-    /// queue if need be. Requests are classed with [`Units::of_request`], so this is work
-    /// that ends within about one slice.
+    /// queue if need be. Steps are classed with [`Units::of_request`] (Inline only if the
+    /// whole step ends within about one slice); the session's one-slice closures (`reset`,
+    /// `observe`, `get_state`) by the environment's unit, which they are about the size of.
     Inline,
     /// At most [`LONG_UNIT`]: on the workers.
     Worker,
