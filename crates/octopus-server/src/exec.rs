@@ -491,9 +491,12 @@ impl Executor {
         } else {
             None
         };
-        // Light work is what did not get its slice here for want of room (work that had its
-        // slice and did not end in it was not light after all).
-        let light = units == Units::Inline && slot.is_none();
+        // NOTE: light work whose first slice here was cut short is still light. Its slice
+        // ends by the wall clock, so on a loaded machine a step of a small arm often needs a
+        // second; queued at its session's own clock it waited behind every heavy session
+        // until they had caught up with what it had attained beside the queue (measured: up
+        // to 1.7 s for a 1 ms step, behind 8 clients stepping 1,000-compartment arms).
+        let light = units == Units::Inline;
         if let Some(slot) = slot {
             let out = self.run_slice(clock, || work.slice(Instant::now() + SLICE));
             drop(slot);
@@ -565,14 +568,18 @@ impl Executor {
         let first_in_line = state.least_runnable().is_none_or(|least| least >= key);
         let beside = if state.free_slots > 0 && first_in_line {
             state.free_slots -= 1;
+            // First in line: the queue's now moves to it, as it would for a worker's pick.
+            state.virtual_now = state.virtual_now.max(key);
             false
         } else if state.free_beside > 0 {
             state.free_beside -= 1;
+            // NOTE: not now. Work beside the queue runs out of the queue's order; its key
+            // (a light session's clock, often far ahead of the heavy sessions') moving now
+            // would place the queue's newcomers and light work behind every waiting slice.
             true
         } else {
             return None;
         };
-        state.virtual_now = state.virtual_now.max(key);
         Some(SlotGuard {
             shared: &self.shared,
             beside,
@@ -588,8 +595,8 @@ impl Executor {
         light: bool,
     ) {
         let mut state = self.shared.lock();
-        // Light work that found no room beside the queue enters at most a slice after the
-        // queue's now, as a newcomer would: what its session was served beside the queue is
+        // Light work that found no room beside the queue, or whose slice there was cut
+        // short, enters at most a slice after the queue's now, as a newcomer would: what its session was served beside the queue is
         // charged to its clock, and a client that steps a small arm all the time would
         // otherwise be far ahead of now and wait behind every heavy session's slices until
         // they caught up (measured: 2 s, once, among 21,000 steps of 1 ms).
@@ -856,6 +863,81 @@ mod tests {
         let queued = newcomer.await.unwrap().unwrap();
         assert!(queued.starts_with("octopus-sim"), "ran on {queued}");
         assert_eq!(big.await.unwrap(), Ok(0));
+        exec.stop();
+    }
+
+    /// Work that holds its slot until told to finish, whatever its slice's deadline.
+    struct Held(std::sync::mpsc::Receiver<()>);
+
+    impl Work for Held {
+        type Output = ();
+        fn slice(&mut self, _until: Instant) -> Option<()> {
+            let _ = self.0.recv();
+            Some(())
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn light_work_cut_short_beside_the_queue_queues_near_now() {
+        let exec = Executor::start(1).unwrap();
+        // The only slot is taken until the test lets go, so the queue holds still.
+        let (release, held) = std::sync::mpsc::channel();
+        let hog = {
+            let exec = exec.clone();
+            tokio::spawn(async move {
+                exec.run_with(&SessionClock::new(), Held(held), Units::Worker)
+                    .await
+            })
+        };
+        while exec.shared.lock().free_slots > 0 {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        // A session 10 s of CPU ahead of everyone runs light work beside the queue whose
+        // slice is cut short (a request estimated at one slice that the wall clock ended).
+        let ten_s = 10_000_000_000;
+        let light = SessionClock::new();
+        light.charge(ten_s);
+        let rest = {
+            let (exec, light) = (exec.clone(), light.clone());
+            tokio::spawn(async move {
+                let work = Spin {
+                    units: 40,
+                    done: 0,
+                    tag: 1,
+                    log: Arc::default(),
+                };
+                exec.run(&light, work).await
+            })
+        };
+        let (key, now) = loop {
+            let queued = {
+                let state = exec.shared.lock();
+                state
+                    .ready
+                    .iter()
+                    .find(|Reverse(q)| Arc::ptr_eq(&q.clock, &light))
+                    .map(|Reverse(q)| (q.key, state.virtual_now))
+            };
+            if let Some(queued) = queued {
+                break queued;
+            }
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        };
+        // Its rest waits a slice after the queue's now, not at its own clock (which put it
+        // behind every slice the others needed to catch up with it), and running beside
+        // the queue did not move the queue's now to its clock.
+        assert!(light.used_ns() > ten_s);
+        assert!(
+            now < ten_s,
+            "the queue's now moved to the light session's clock: {now}"
+        );
+        assert!(
+            key <= now + SLICE.as_nanos() as u64,
+            "queued at {key}, now {now}"
+        );
+        release.send(()).unwrap();
+        assert_eq!(hog.await.unwrap(), Ok(()));
+        assert_eq!(rest.await.unwrap(), Ok(1));
         exec.stop();
     }
 
