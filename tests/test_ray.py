@@ -131,12 +131,17 @@ def episode_start(server, seed: int, episode: int) -> np.ndarray:
         return np.asarray(obs, dtype=np.float64)
 
 
-def process_gone(pid: int) -> bool:
+def process_state(pid: int) -> str:
+    """The state letter of ``/proc/PID/stat`` (``R``, ``S``, ``T`` stopped, ``Z``), ``""`` when gone."""
     try:
         with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(")")[-1].split()[0] == "Z"  # exited, not yet reaped
+            return f.read().split(")")[-1].split()[0]
     except FileNotFoundError:
-        return True
+        return ""
+
+
+def process_gone(pid: int) -> bool:
+    return process_state(pid) in ("", "Z")  # exited (not yet reaped, or reaped)
 
 
 def wait_for(predicate, what: str, deadline: float = 60.0) -> None:
@@ -213,11 +218,21 @@ def test_a_hung_actor_is_replaced_after_the_step_timeout(local_ray):
         stopped = envs.actor_info[0]["server_pid"]
         os.kill(stopped, signal.SIGSTOP)
         try:
+            # NOTE: the step goes out once the stop has taken effect. One loaded run saw this
+            # step come back from both actors without a replacement (restarts [0, 0]); the
+            # state and the time below are there to tell why if it happens again.
+            wait_for(lambda: process_state(stopped) == "T", "the server to stop")
+            started = time.monotonic()
             obs, rewards, terminated, truncated, infos = envs.step(np.full((2, envs.single_action_space.shape[0]), 0.5))
+            took = time.monotonic() - started
+            state = process_state(stopped)
         finally:
             if not process_gone(stopped):
                 os.kill(stopped, signal.SIGCONT)
-        assert envs.restarts == [1, 0]
+        assert envs.restarts == [1, 0], (
+            f"restarts {envs.restarts}; the step took {took:.1f} s; server {stopped} was in state "
+            f"{state!r} after it; actors {envs.actor_info}; failures {envs.failures}"
+        )
         assert list(infos["_failure"]) == [True, False] and "GetTimeoutError" in infos["failure"][0]
         assert list(truncated) == [True, False]
         wait_for(lambda: process_gone(stopped), "the hung actor's server to exit")
