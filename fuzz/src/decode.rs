@@ -2,7 +2,7 @@
 //! `Request::parse`.
 
 use crate::reply;
-use octopus_server::protocol::{Reply, Request};
+use octopus_protocol::{Reply, Request};
 use octopus_server::ErrorCode;
 
 /// Checks every UTF-8 line of `data` (lines that are not UTF-8 never reach the parser: the

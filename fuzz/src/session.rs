@@ -1,9 +1,9 @@
 //! The `session` target: request lines fed in order through the real command dispatch
-//! (`Command::apply`) and a real simulation thread, as the connection handler does.
+//! (`command::apply`) and a real simulation thread, as the connection handler does.
 
 use crate::reply;
+use octopus_protocol::{Reply, ReplyBody, Request, SpecReply};
 use octopus_server::command::Context;
-use octopus_server::protocol::{Reply, ReplyBody, Request, SpecReply};
 use octopus_server::session::SimHandle;
 use octopus_server::{Config, ErrorCode};
 use std::sync::{Arc, OnceLock};
@@ -52,7 +52,8 @@ struct Snapshot {
 
 async fn snapshot(sim: &SimHandle) -> Snapshot {
     sim.call(|session| {
-        let env = session.env.as_ref().map(|env| {
+        // `None` without a single environment (nothing made yet, or a batch).
+        let env = session.env().ok().map(|env| {
             let state = serde_json::to_string(&env.state()).expect("state serializes");
             (env.spec().scene.clone(), state)
         });
@@ -99,7 +100,7 @@ async fn request(ctx: &Context<'_>, line: &str) -> bool {
             let kind = command.name();
             let mut keep_open = !command.closes_connection();
             let before = snapshot(ctx.sim).await;
-            let out = match command.apply(ctx).await {
+            let out = match octopus_server::command::apply(command, ctx).await {
                 Ok(body) => {
                     if let ReplyBody::Make(SpecReply { spec, .. }) = &body {
                         keep_open &= spec.steps_per_action <= MAX_STEPS_PER_ACTION;

@@ -455,8 +455,6 @@ impl ServeArgs {
             disk_quota: DiskQuota::new(self.disk_limits()),
             max_batch: self.max_batch,
             sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
-            // Set by the caller once the suite and the log are open.
-            evaluation: None,
             max_memory,
             max_session_memory: self
                 .max_session_memory

@@ -14,16 +14,17 @@ pub fn serve(args: ServeArgs) -> ExitCode {
         eprintln!("octopus: {e:#}");
         return ExitCode::from(2);
     }
-    let mut config = match args.config() {
+    let config = match args.config() {
         Ok(config) => config,
         Err(e) => {
             eprintln!("octopus: {e}");
             return ExitCode::from(2);
         }
     };
+    let mut evaluation_mode = None;
     if let (Some(suite), Some(results)) = (&args.evaluate, &args.results) {
         match evaluation(suite, results) {
-            Ok(mode) => config.evaluation = Some(mode),
+            Ok(mode) => evaluation_mode = Some(mode),
             Err(e) => {
                 eprintln!("octopus: {e:#}");
                 return ExitCode::from(2);
@@ -51,7 +52,7 @@ pub fn serve(args: ServeArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
-    match runtime.block_on(serve_async(&args, config)) {
+    match runtime.block_on(serve_async(&args, config, evaluation_mode)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             // A closed stdout (e.g. `octopus serve | head -1`) is not a failure.
@@ -111,7 +112,11 @@ fn raise_file_limit(max_connections: usize) {
     }
 }
 
-async fn serve_async(args: &ServeArgs, config: octopus_server::Config) -> anyhow::Result<()> {
+async fn serve_async(
+    args: &ServeArgs,
+    config: octopus_server::Config,
+    evaluation: Option<octopus_server::evaluate::EvaluationMode>,
+) -> anyhow::Result<()> {
     // Install the signal handlers before announcing the address: a client
     // (or test) may signal as soon as it reads the line, and a signal that
     // arrives before the handler exists would kill the process outright.
@@ -120,7 +125,10 @@ async fn serve_async(args: &ServeArgs, config: octopus_server::Config) -> anyhow
         .await
         .with_context(|| format!("cannot listen on {}:{}", args.bind, args.port))?;
     let addr = listener.local_addr()?;
-    let mut options = octopus_server::server::ServeOptions::default();
+    let mut options = octopus_server::server::ServeOptions {
+        evaluation,
+        ..Default::default()
+    };
     if let Some((port, legacy)) = args.legacy(&config) {
         let listener = tokio::net::TcpListener::bind((args.bind.as_str(), port))
             .await

@@ -11,10 +11,10 @@
 //! each part also writes its environments' observations as JSON, so
 //! serialising the bulk of the reply is not left to one thread.
 
-use crate::encoding::{Encoding, Observations};
-use crate::error::{ErrorCode, ProtoError};
 use crate::exec::{CpuBudget, Work};
-use crate::protocol::{encode_observation, AutoresetMode, BatchStepInfo, BatchStepReply};
+use octopus_protocol::encoding::{Encoding, Observations};
+use octopus_protocol::{encode_observation, AutoresetMode, BatchStepInfo, BatchStepReply};
+use octopus_protocol::{ErrorCode, ProtoError};
 use octopus_sim::{Env, EnvSpec, EpisodeStatus, ResetInfo, ResetOptions, Scene, StepInfo};
 use serde_json::value::RawValue;
 use std::time::Instant;

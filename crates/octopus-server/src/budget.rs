@@ -13,7 +13,7 @@
 //! accepted and counted against the server only: the server refuses connections it could not
 //! serve rather than letting one session's environment crowd out another's buffers.
 
-use crate::error::{ErrorCode, ProtoError};
+use octopus_protocol::{ErrorCode, ProtoError};
 use std::sync::{Arc, Mutex};
 
 /// Fraction of the machine's memory the server budgets by default (see

@@ -6,8 +6,8 @@
 //! feature, `make` with one of the scene names below panics at a chosen
 //! place, so the tests can check that the panic stays inside its session.
 
-use crate::command::Command;
-use crate::protocol::SceneRef;
+use octopus_protocol::Command;
+use octopus_protocol::SceneRef;
 
 /// Panics on the session's simulation thread (inside `make`'s job).
 pub const PANIC_IN_SIMULATION: &str = "!fault:panic-in-simulation";

@@ -11,17 +11,17 @@
 //! The layout follows tokio's mini-redis:
 //!
 //! - [`server`]: the accept loop ([`server::run`]) and the per-connection handler.
+//! - [`listen`]: what the listeners share, and the accept loop's error handling.
 //! - [`connection`]: line framing with a length cap.
-//! - [`protocol`]: the wire types (requests, replies, errors), defined once.
-//! - [`strict`]: reading them from JSON with objects as objects (no
-//!   array-for-struct leniency).
-//! - [`encoding`]: the compact base64 form of observations and actions.
+//! - the wire types (requests, replies, errors, the compact encoding) are the
+//!   `octopus-protocol` crate's, re-exported as [`protocol`].
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: a session's environment and the handle its connection works it through.
 //! - [`exec`]: the executor: worker threads, a fair queue of sliced work, cancellation.
 //! - [`budget`]: memory budgets per session and per server.
 //! - [`preauth`]: connections waiting to authenticate on a server with a token.
 //! - [`escape`]: client-supplied text in log lines.
+//! - [`action`]: a client's action, checked once where it enters.
 //! - [`batch`]: several environments in one session, stepped together.
 //! - [`shutdown`]: the broadcast shutdown signal.
 //! - [`limits`]: every limit as a documented constant, plus [`Config`].
@@ -38,12 +38,12 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod action;
 pub mod batch;
 pub mod budget;
 pub mod command;
 pub mod connection;
 pub mod disk_quota;
-pub mod encoding;
 pub mod error;
 pub mod escape;
 pub mod evaluate;
@@ -55,14 +55,15 @@ pub mod exec;
 pub mod fault;
 pub mod legacy;
 pub mod limits;
+pub mod listen;
 pub mod preauth;
-pub mod protocol;
 pub mod record;
 pub mod server;
 pub mod session;
 pub mod shutdown;
-pub mod strict;
 
-pub use error::{Error, ErrorCode, ProtoError};
+pub use error::Error;
 pub use limits::Config;
-pub use protocol::PROTOCOL_VERSION;
+/// The wire types of protocol v1 (the `octopus-protocol` crate).
+pub use octopus_protocol as protocol;
+pub use octopus_protocol::{ErrorCode, ProtoError, PROTOCOL_VERSION};

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use subtle::ConstantTimeEq;
 
-use crate::error::{ErrorCode, ProtoError};
+use octopus_protocol::{ErrorCode, ProtoError};
 
 /// Longest request line in bytes, not counting the terminating `\n` (a `\r`
 /// counts). A longer line is a broken frame: `too_large`, then the connection
@@ -31,9 +31,8 @@ pub const PARSE_INLINE_MAX_BYTES: usize = 64 * 1024;
 /// per environment). A batch whose `step` line would need more is refused at `make`.
 pub const MAX_BATCH_LINE_BYTES: usize = 64 * 1024 * 1024;
 
-/// Longest string `id` in bytes. An id is echoed in every reply; capping it
-/// keeps a reply (and a log line) from carrying a client-chosen megabyte.
-pub const MAX_ID_BYTES: usize = 256;
+/// Longest string `id` in bytes: a rule of the envelope, so the protocol crate defines it.
+pub use octopus_protocol::MAX_ID_BYTES;
 
 /// Longest name in bytes: a scene name in `make` (built-in or the `name` of an
 /// inline scene) and `hello`'s `client`. Names are logged and quoted in
@@ -198,9 +197,6 @@ pub struct Config {
     /// by all sessions (default: [`default_sim_threads`]). With 1, a batch is
     /// stepped on its session's own thread, one environment after another.
     pub sim_threads: usize,
-    /// Evaluation mode: every session plays this suite instead of serving
-    /// `make`/`reset` (default: none, a normal server).
-    pub evaluation: Option<crate::evaluate::EvaluationMode>,
     /// Directory where every episode of every session is recorded (default:
     /// none, nothing is recorded). Sessions may opt out with `make`'s
     /// `"record": false`.
@@ -243,7 +239,6 @@ impl Default for Config {
             token: None,
             max_batch: DEFAULT_MAX_BATCH,
             sim_threads: default_sim_threads(),
-            evaluation: None,
             record_dir: None,
             max_memory: crate::budget::default_max_memory(),
             max_session_memory: crate::budget::default_max_session_memory(

@@ -13,7 +13,6 @@
 //! complete line, so it still replays.
 
 use crate::disk_quota::{quota_exceeded, QuotaWriter, SessionShare, WholeLines};
-use crate::session::Session;
 use octopus_record::{Header, RecordError, Recorder};
 use octopus_sim::{Env, ResetInfo, ResetOptions, StepOutcome};
 use std::fs::File;
@@ -163,36 +162,5 @@ impl Drop for SessionRecorder {
     /// (the error, if any, is logged by `finish`).
     fn drop(&mut self) {
         let _ = self.finish();
-    }
-}
-
-impl Session {
-    /// Records a reset just made: `(file name, error)` for the reply.
-    pub(crate) fn record_reset(
-        &mut self,
-        seed: Option<u64>,
-        options: &ResetOptions,
-        info: ResetInfo,
-        observation: &[f64],
-    ) -> (Option<String>, Option<String>) {
-        match self
-            .recorder
-            .as_mut()
-            .map(|r| r.reset(seed, options, info, observation))
-        {
-            None => (None, None),
-            Some(Ok(name)) => (Some(name), None),
-            Some(Err(e)) => (None, Some(e)),
-        }
-    }
-
-    /// Records a step just made; the error for the reply, if any.
-    pub(crate) fn record_step(
-        &mut self,
-        action: &[f64],
-        outcome: &StepOutcome,
-        observation: &[f64],
-    ) -> Option<String> {
-        self.recorder.as_mut()?.step(action, outcome, observation)
     }
 }

@@ -6,23 +6,25 @@
 //! `Config::shutdown_grace` is cancelled, so shutdown takes at most the grace period (plus
 //! a moment), whatever clients do.
 
-use crate::command::{Command, Context};
+use crate::command::Context;
 use crate::connection::{Closed, Connection, FrameError};
-use crate::error::{Error, ErrorCode, ProtoError};
+use crate::error::Error;
 use crate::escape::Escaped;
-use crate::evaluate::AgentRun;
+use crate::evaluate::{AgentRun, EvaluationMode};
 use crate::exec::Units;
 use crate::limits::{
     Config, HALF_CLOSE_GRACE, MAX_LINE_BYTES, PARSE_INLINE_MAX_BYTES, PREAUTH_MAX_LINE_BYTES,
     UNSOLICITED_WRITE_TIMEOUT,
 };
+use crate::listen::{accept, AcceptErrors, Shared};
 use crate::preauth::{PreAuthPool, Ticket};
-use crate::protocol::{Reply, Request};
 use crate::session::{panic_message, Services, SimHandle};
 use crate::shutdown::{Shutdown, Tasks};
 use futures_util::FutureExt;
+use octopus_protocol::Command;
+use octopus_protocol::{ErrorCode, ProtoError};
+use octopus_protocol::{Reply, Request};
 use std::future::Future;
-use std::net::SocketAddr;
 use std::panic::AssertUnwindSafe;
 use std::sync::Arc;
 use std::time::Duration;
@@ -44,23 +46,15 @@ pub async fn run(
     run_with(listener, config, shutdown, ServeOptions::default()).await
 }
 
-/// Listeners served besides the protocol v1 one.
+/// What a server serves besides plain protocol v1: the adapters on the session core.
 #[derive(Debug, Default)]
 pub struct ServeOptions {
     /// The 2006 text protocol (`--legacy-port`), sharing the connection
     /// limit, idle timeout and shutdown of protocol v1.
     pub legacy: Option<crate::legacy::LegacyListener>,
-}
-
-/// What the listeners of one server share.
-#[derive(Debug, Clone)]
-pub(crate) struct Shared {
-    pub(crate) config: Arc<Config>,
-    pub(crate) services: Services,
-    /// One permit per open session; the permit moves into the handler and is released
-    /// when it ends.
-    pub(crate) limit_connections: Arc<Semaphore>,
-    pub(crate) tasks: Tasks,
+    /// Evaluation mode: every protocol v1 session plays this suite instead of serving
+    /// `make`/`reset` (default: none, a normal server).
+    pub evaluation: Option<EvaluationMode>,
 }
 
 /// [`run`] with the listeners of `options` as well.
@@ -86,6 +80,7 @@ pub async fn run_with(
         listener,
         preauth: PreAuthPool::new(shared.config.max_unauthenticated),
         shared: shared.clone(),
+        evaluation: options.evaluation,
         next_session: 1,
     };
 
@@ -127,6 +122,7 @@ struct Listener {
     listener: TcpListener,
     shared: Shared,
     preauth: Arc<PreAuthPool>,
+    evaluation: Option<EvaluationMode>,
     next_session: u64,
 }
 
@@ -169,7 +165,7 @@ impl Listener {
                 connection: Connection::new(socket, max_line),
                 shared: self.shared.clone(),
                 shutdown: self.shared.tasks.shutdown(),
-                eval: config
+                eval: self
                     .evaluation
                     .as_ref()
                     .map(|mode| AgentRun::new(mode.0.clone(), session_id)),
@@ -204,63 +200,6 @@ fn watch(
         info!("disconnected");
     }
     .instrument(span)
-}
-
-/// Rate limiting for the log lines of accept errors.
-#[derive(Debug, Default)]
-pub(crate) struct AcceptErrors {
-    last_logged: Option<Instant>,
-    suppressed: u64,
-}
-
-/// How often an accept error that keeps happening is logged.
-const ACCEPT_ERROR_LOG_INTERVAL: Duration = Duration::from_secs(10);
-
-/// Accepts one connection, however long it takes. Errors never end the listener: running
-/// out of file descriptors (`EMFILE`, `ENFILE`) or memory for sockets is a passing state
-/// (sessions close and free theirs), so the loop backs off (10 ms doubling to 1 s) and
-/// tries again, and logs at most once per [`ACCEPT_ERROR_LOG_INTERVAL`]. Errors about one
-/// failed connection (`ECONNABORTED` and the like) are retried at once.
-pub(crate) async fn accept(
-    listener: &TcpListener,
-    errors: &mut AcceptErrors,
-) -> (TcpStream, SocketAddr) {
-    let mut backoff = Duration::from_millis(10);
-    loop {
-        match listener.accept().await {
-            Ok(pair) => return pair,
-            Err(e) => {
-                let resource = is_resource_exhaustion(&e);
-                let now = Instant::now();
-                let due = errors
-                    .last_logged
-                    .is_none_or(|t| now.duration_since(t) >= ACCEPT_ERROR_LOG_INTERVAL);
-                if due {
-                    warn!(
-                        cause = %e,
-                        repeated = errors.suppressed,
-                        "accept failed; still serving, retrying"
-                    );
-                    errors.last_logged = Some(now);
-                    errors.suppressed = 0;
-                } else {
-                    errors.suppressed += 1;
-                }
-                if resource {
-                    time::sleep(backoff).await;
-                    backoff = (backoff * 2).min(Duration::from_secs(1));
-                }
-            }
-        }
-    }
-}
-
-fn is_resource_exhaustion(e: &std::io::Error) -> bool {
-    use nix::errno::Errno;
-    matches!(
-        e.raw_os_error().map(Errno::from_raw),
-        Some(Errno::EMFILE | Errno::ENFILE | Errno::ENOBUFS | Errno::ENOMEM)
-    )
 }
 
 /// Sends the one `busy` line to a connection over the limit and closes it.
@@ -467,7 +406,7 @@ impl Handler {
                     .await
                 {
                     Ok(parsed) => parsed,
-                    Err(e) => Err(crate::protocol::RequestError { id: None, error: e }),
+                    Err(e) => Err(octopus_protocol::RequestError { id: None, error: e }),
                 },
                 _ => Request::parse(&line),
             };
@@ -604,7 +543,7 @@ impl Handler {
     /// `None` comes back.
     async fn execute_watched(
         &mut self,
-        id: Option<crate::protocol::Id>,
+        id: Option<octopus_protocol::Id>,
         command: Command,
     ) -> Option<(Reply, bool)> {
         let Some(sim) = &self.sim else {
@@ -669,7 +608,7 @@ impl Handler {
 /// Runs one command of a session and turns the outcome into a reply, with whether the
 /// connection closes after it.
 async fn execute(
-    id: Option<crate::protocol::Id>,
+    id: Option<octopus_protocol::Id>,
     command: Command,
     ctx: &Context<'_>,
     eval: &mut Option<AgentRun>,
@@ -686,7 +625,7 @@ async fn execute(
         crate::fault::in_command(&command);
         match eval {
             Some(agent) => agent.execute(command, ctx).await,
-            None => command.apply(ctx).await,
+            None => crate::command::apply(command, ctx).await,
         }
     })
     .catch_unwind()

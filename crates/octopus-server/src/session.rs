@@ -10,10 +10,10 @@
 
 use crate::batch::Batch;
 use crate::budget::{Account, MemoryBudget, Reservation};
-use crate::error::ProtoError;
 use crate::exec::{ExecError, Executor, Once, SessionClock, Units, Work};
 use crate::limits::Config;
-use octopus_sim::Env;
+use octopus_protocol::ProtoError;
+use octopus_sim::{Env, ResetInfo, ResetOptions, StepOutcome};
 use std::collections::HashMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,18 +28,12 @@ pub struct Session {
     pub id: u64,
     /// Server configuration (default scene, limits).
     pub config: Arc<Config>,
-    /// The environment made by the last successful `make`.
-    pub env: Option<Env>,
+    /// What the last successful `make` made: nothing yet, one environment, or a batch.
+    pub mode: Mode,
     /// The `clamp_actions` setting of that `make`.
     pub clamp_actions: bool,
     /// The `encoding` of that `make` (JSON arrays when it named none).
-    pub encoding: crate::encoding::Encoding,
-    /// The environments made by the last successful `make` with a `count`;
-    /// while there is a batch, `env` is `None`.
-    pub batch: Option<Batch>,
-    /// Records the environment's episodes when the server has a record
-    /// directory and the session did not opt out (see [`crate::record`]).
-    pub recorder: Option<crate::record::SessionRecorder>,
+    pub encoding: octopus_protocol::Encoding,
     /// The memory reserved for the environment or batch, its buffers and its recorder;
     /// replaced by each successful `make`.
     pub reservation: Option<Reservation>,
@@ -62,11 +56,9 @@ impl Session {
     pub fn new(id: u64, config: Arc<Config>) -> Session {
         Session {
             id,
-            env: None,
+            mode: Mode::Idle,
             clamp_actions: false,
             encoding: Default::default(),
-            batch: None,
-            recorder: None,
             reservation: None,
             step_ns: 0.0,
             unit_ns: 0.0,
@@ -79,11 +71,70 @@ impl Session {
     /// The environment, or `no_env`; refused in a batched session, so the
     /// commands that work on one environment only say why.
     pub fn env(&mut self) -> Result<&mut Env, ProtoError> {
-        if let Some(batch) = &self.batch {
-            return Err(ProtoError::single_env_only(batch.len()));
+        match &mut self.mode {
+            Mode::Single(single) => Ok(&mut single.env),
+            Mode::Batch(batch) => Err(ProtoError::single_env_only(batch.len())),
+            Mode::Idle => Err(ProtoError::no_env()),
         }
-        self.env.as_mut().ok_or_else(ProtoError::no_env)
     }
+
+    /// The single environment's recorder, if it is recorded (a batch never is).
+    fn recorder(&mut self) -> Option<&mut crate::record::SessionRecorder> {
+        match &mut self.mode {
+            Mode::Single(single) => single.recorder.as_mut(),
+            _ => None,
+        }
+    }
+
+    /// Records a reset just made: `(file name, error)` for the reply.
+    pub(crate) fn record_reset(
+        &mut self,
+        seed: Option<u64>,
+        options: &ResetOptions,
+        info: ResetInfo,
+        observation: &[f64],
+    ) -> (Option<String>, Option<String>) {
+        let Some(recorder) = self.recorder() else {
+            return (None, None);
+        };
+        match recorder.reset(seed, options, info, observation) {
+            Ok(name) => (Some(name), None),
+            Err(e) => (None, Some(e)),
+        }
+    }
+
+    /// Records a step just made; the error for the reply, if any.
+    pub(crate) fn record_step(
+        &mut self,
+        action: &[f64],
+        outcome: &StepOutcome,
+        observation: &[f64],
+    ) -> Option<String> {
+        self.recorder()?.step(action, outcome, observation)
+    }
+}
+
+/// What a session holds, by what its last successful `make` asked for. A session holds one
+/// environment or a batch, never both: the type says so, so no command has to check.
+#[derive(Debug, Default)]
+pub enum Mode {
+    /// Nothing made yet: every environment command is `no_env`.
+    #[default]
+    Idle,
+    /// One environment (`make` without `count`).
+    Single(Box<Single>),
+    /// Several environments stepped together (`make` with `count`); never recorded.
+    Batch(Batch),
+}
+
+/// A session's single environment and its recorder.
+#[derive(Debug)]
+pub struct Single {
+    /// The environment.
+    pub env: Env,
+    /// Records the environment's episodes when the server has a record directory and the
+    /// session did not opt out (see [`crate::record`]).
+    pub recorder: Option<crate::record::SessionRecorder>,
 }
 
 /// What the sessions of one server share: the executor and the memory budget.
@@ -346,9 +397,19 @@ pub trait SessionWork: Send + 'static {
     ) -> Option<Result<Self::Output, ProtoError>>;
 
     /// How long the work's units are, which says where it may run: by default those of
-    /// the session's environment (one integrator step, see [`Units::of_unit_ns`]).
+    /// the session's environment (one integrator step, see [`Units::of_unit_ns`]), for work
+    /// that touches each environment about once (a reset, an observation, a state).
+    ///
+    /// NOTE: in a batch that is one unit per environment, in the one slice such work cannot
+    /// divide: a reset of 128 `arm-1000` arms, classed by one arm's unit, ran on the
+    /// connection's task beside the queue for 40–85 ms and held up every connection its
+    /// thread served (measured under scripts/hostile.py's `batch` and `hog` kinds).
     fn units(&self, session: &Session) -> Units {
-        Units::of_unit_ns(session.unit_ns)
+        let envs = match &session.mode {
+            Mode::Batch(batch) => batch.len(),
+            Mode::Idle | Mode::Single(_) => 1,
+        };
+        Units::of_request(session.unit_ns, session.unit_ns * envs as f64)
     }
 }
 
@@ -414,5 +475,44 @@ pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> &str {
         s
     } else {
         "(non-string panic payload)"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use octopus_sim::Scene;
+
+    fn arm() -> Env {
+        Env::new(Scene::builtin("arm-1").unwrap()).unwrap()
+    }
+
+    fn closure() -> OnceOnSession<impl FnOnce(&mut Session) -> Result<(), ProtoError>> {
+        OnceOnSession(Some(|_: &mut Session| Ok(())))
+    }
+
+    #[test]
+    fn closures_on_a_batch_are_classed_by_every_environment_they_touch() {
+        let mut session = Session::new(1, Arc::new(Config::default()));
+        // One environment of 20 µs units: a reset of it fits a slice, on the caller's task.
+        session.unit_ns = 20_000.0;
+        session.mode = Mode::Single(Box::new(Single {
+            env: arm(),
+            recorder: None,
+        }));
+        assert_eq!(closure().units(&session), Units::Inline);
+        // 8 of them still do (160 µs); 64 (1.28 ms) go to the workers, though each is light.
+        session.mode = Mode::Batch(Batch::from_envs(
+            vec![arm(); 8],
+            Default::default(),
+            Default::default(),
+        ));
+        assert_eq!(closure().units(&session), Units::Inline);
+        session.mode = Mode::Batch(Batch::from_envs(
+            vec![arm(); 64],
+            Default::default(),
+            Default::default(),
+        ));
+        assert_eq!(closure().units(&session), Units::Worker);
     }
 }

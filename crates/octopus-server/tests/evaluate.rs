@@ -8,6 +8,7 @@ use octopus_server::evaluate::log::{read_log, LogLine};
 use octopus_server::evaluate::seeds::episode_seed;
 use octopus_server::evaluate::suite::Suite;
 use octopus_server::evaluate::{Evaluation, EvaluationMode};
+use octopus_server::server::ServeOptions;
 use octopus_server::Config;
 use serde_json::{json, Value};
 use std::io::Write;
@@ -68,12 +69,12 @@ async fn start_logging_to(episodes: u32, think_ms: u64, log: Option<PathBuf>) ->
         Box::new(out.clone()),
     )
     .unwrap();
-    let config = Config {
+    let options = ServeOptions {
         evaluation: Some(EvaluationMode(Arc::new(eval))),
-        ..Config::default()
+        ..ServeOptions::default()
     };
     Fixture {
-        server: TestServer::start(config).await,
+        server: TestServer::start_with(Config::default(), options).await,
         log,
         out,
         suite,

@@ -41,6 +41,7 @@ async fn start_with(config: Config, legacy_config: LegacyConfig) -> Servers {
             listener: legacy,
             config: legacy_config,
         }),
+        ..ServeOptions::default()
     };
     let task = tokio::spawn(run_with(
         json,

@@ -5,9 +5,9 @@
 mod common;
 
 use common::{assert_valid, half_action, load_schema, ok_data, TestServer};
-use octopus_server::command::Command;
-use octopus_server::encoding::{Encoding, Observation, Observations};
-use octopus_server::protocol::{
+use octopus_protocol::encoding::{Encoding, Observation, Observations};
+use octopus_protocol::Command;
+use octopus_protocol::{
     encode_observation, ActionData, AutoresetMode, BatchActions, BatchObserveReply,
     BatchResetReply, BatchResetRequest, BatchSpecReply, BatchStepInfo, BatchStepReply,
     BatchStepRequest, Empty, HelloRequest, Id, MakeRequest, ObserveReply, Reply, ReplyBody,
@@ -170,7 +170,7 @@ fn every_reply_type_matches_the_schema() {
     let n = e.spec().action_space.shape.iter().product::<usize>();
     let out = e.step(&vec![0.5; n]).expect("step");
     let config = octopus_server::Config::default();
-    let limits = octopus_server::protocol::LimitsInfo {
+    let limits = octopus_protocol::LimitsInfo {
         max_line_bytes: octopus_server::limits::MAX_LINE_BYTES,
         max_compartments: config.max_compartments,
         max_food: config.max_food,
@@ -180,9 +180,9 @@ fn every_reply_type_matches_the_schema() {
         max_batch: config.max_batch,
     };
     let bodies = vec![
-        ReplyBody::Hello(octopus_server::protocol::HelloReply {
+        ReplyBody::Hello(octopus_protocol::HelloReply {
             server: "octopus-arm".into(),
-            version: octopus_server::protocol::SERVER_VERSION.into(),
+            version: octopus_protocol::SERVER_VERSION.into(),
             protocol: 1,
             session: 1,
             scenes: vec!["food".into()],

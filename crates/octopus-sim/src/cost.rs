@@ -76,10 +76,11 @@ impl EnvCost {
         let band = layout.ros2_band_shape();
         let (own, shared) = integrator_bytes(spec.method, n, &band);
         // RK4 and symplectic Euler integrate in the kernels' own layout (see `Env::new`).
-        let (arrays, stage_vectors) = match spec.method {
-            IntegratorKind::Rk4 => (true, 5),
-            IntegratorKind::SymplecticEuler => (true, 1),
-            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => (false, 0),
+        let arrays = spec.method.in_kernel_layout();
+        let stage_vectors = match spec.method {
+            IntegratorKind::Rk4 => 5,
+            IntegratorKind::SymplecticEuler => 1,
+            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => 0,
         };
         // An env keeps an observation buffer of its own only when the task appends values.
         let appended = scene.task.observation_names().len() as u64;

@@ -10,7 +10,7 @@
 //! The handler closes the connection after writing this reply
 //! ([`super::Command::closes_connection`]).
 
-use crate::protocol::{Empty, ReplyBody};
+use octopus_protocol::{Empty, ReplyBody};
 
 /// The reply; closing is the handler's job.
 pub(crate) fn apply() -> ReplyBody {

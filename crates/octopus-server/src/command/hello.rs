@@ -7,29 +7,35 @@
 //! {"id":1,"type":"hello","data":{"server":"octopus-arm","version":"0.1.0","protocol":1,"session":1,"scenes":[..],"default_scene":"food","capabilities":[..],"limits":{..}}}
 //! ```
 
-use super::Context;
-use crate::error::{ErrorCode, ProtoError};
+use super::{Apply, Context};
 use crate::limits::MAX_LINE_BYTES;
-use crate::protocol::{
+use octopus_protocol::{ErrorCode, ProtoError};
+use octopus_protocol::{
     HelloReply, HelloRequest, LimitsInfo, ReplyBody, CAPABILITIES, PROTOCOL_VERSION,
     RECORD_CAPABILITY, SERVER_NAME, SERVER_VERSION,
 };
 
-impl HelloRequest {
-    /// Checks the version and describes the server. Needs no simulation, so
-    /// it runs on the handler task.
-    pub(crate) fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
-        if self.protocol != PROTOCOL_VERSION {
+impl Apply for HelloRequest {
+    async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+        reply(&self, ctx)
+    }
+}
+
+/// Checks the version and describes the server. Needs no simulation, so it runs on the
+/// handler task; an evaluation server adds its own fields to this reply.
+pub(crate) fn reply(hello: &HelloRequest, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+    {
+        if hello.protocol != PROTOCOL_VERSION {
             return Err(ProtoError::new(
                 ErrorCode::VersionMismatch,
                 format!(
                     "client speaks protocol {}, this server speaks protocol {PROTOCOL_VERSION}",
-                    self.protocol
+                    hello.protocol
                 ),
             ));
         }
-        crate::limits::check_name("`client`", self.client.as_deref().unwrap_or(""))?;
-        tracing::info!(client = self.client.as_deref().unwrap_or(""), "hello");
+        crate::limits::check_name("`client`", hello.client.as_deref().unwrap_or(""))?;
+        tracing::info!(client = hello.client.as_deref().unwrap_or(""), "hello");
         let config = ctx.config;
         let mut capabilities: Vec<String> = CAPABILITIES.iter().map(|s| s.to_string()).collect();
         // Only a server with a record directory can record, so only it says so: a client

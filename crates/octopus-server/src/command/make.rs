@@ -11,18 +11,20 @@
 //! {"id":4,"type":"make","data":{"spec":{..},"count":8,"autoreset":"same_step","encoding":"f64"}}
 //! ```
 
-use super::Context;
+use super::{Apply, Context};
 use crate::batch::Batch;
 use crate::budget::{Account, Reservation};
-use crate::encoding::Encoding;
-use crate::error::{ErrorCode, ProtoError};
 use crate::escape::Escaped;
 use crate::exec::Units;
 use crate::limits::{
     Config, MAX_BATCH_LINE_BYTES, MAX_INDIVISIBLE_SECONDS, MAX_LINE_BYTES, MAX_STEPS_PER_ACTION,
 };
-use crate::protocol::{AutoresetMode, BatchSpecReply, MakeRequest, ReplyBody, SceneRef, SpecReply};
-use crate::session::{Session, SessionWork};
+use crate::session::{Mode, Session, SessionWork, Single};
+use octopus_protocol::encoding::Encoding;
+use octopus_protocol::{
+    AutoresetMode, BatchSpecReply, MakeRequest, ReplyBody, SceneRef, SpecReply,
+};
+use octopus_protocol::{ErrorCode, ProtoError};
 use octopus_sim::scene::generated_size;
 use octopus_sim::{Env, EnvCost, Scene};
 use serde_json::Value;
@@ -36,11 +38,11 @@ const JSON_NUMBER_BYTES: u64 = 24;
 /// Bytes one JSON number of a request costs once parsed: the text and the parsed value.
 const PARSED_NUMBER_BYTES: u64 = JSON_NUMBER_BYTES + 32 + 8;
 
-impl MakeRequest {
+impl Apply for MakeRequest {
     /// Builds the scene and the environment (or batch) on the executor, after checking its
     /// estimated cost against the session's and the server's budgets, and swaps it in only
     /// on success, so a failed `make` leaves the previous environment untouched.
-    pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+    async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         let count = batch_count(self.count, self.autoreset.is_some(), ctx.config)?;
         ctx.sim
             .run(MakeWork {
@@ -176,12 +178,11 @@ impl MakeWork {
             return Ok(None);
         }
         let spec = env.spec().clone();
-        session.recorder = record_dir.map(|dir| {
+        let recorder = record_dir.map(|dir| {
             let share = session.disk.clone();
             crate::record::SessionRecorder::new(dir, session.id, share, &env, clamp)
         });
-        session.env = Some(env);
-        session.batch = None;
+        session.mode = Mode::Single(Box::new(Single { env, recorder }));
         session.clamp_actions = clamp;
         session.encoding = request.encoding.unwrap_or_default();
         install_budget(session, admitted);
@@ -206,9 +207,7 @@ fn install_batch(session: &mut Session, partial: PartialBatch) -> ReplyBody {
     envs.rotate_left(1);
     let batch = Batch::from_envs(envs, autoreset, encoding.unwrap_or_default());
     let spec = batch.spec().clone();
-    session.env = None;
-    session.recorder = None;
-    session.batch = Some(batch);
+    session.mode = Mode::Batch(batch);
     session.clamp_actions = clamp;
     session.encoding = encoding.unwrap_or_default();
     install_budget(session, admitted);
@@ -388,13 +387,13 @@ fn build_scene(
     Ok(scene)
 }
 
-/// Parses and validates an inline scene. Read through [`crate::strict`], as
+/// Parses and validates an inline scene. Read through [`octopus_protocol::strict`], as
 /// the rest of the request was (the scene's objects must be objects), after
 /// the normalisation every scene reader applies (`null` members are omitted,
 /// `1000.0` is the integer 1000; PROTOCOL.md §3.4).
 fn inline_scene(map: serde_json::Map<String, Value>) -> Result<Scene, ProtoError> {
     let value = Scene::normalize_json(Value::Object(map));
-    let scene = crate::strict::from_value::<Scene>(&value)
+    let scene = octopus_protocol::strict::from_value::<Scene>(&value)
         .map_err(|e| octopus_sim::SceneError::Parse {
             format: "json",
             message: e.to_string(),

@@ -10,14 +10,15 @@
 //! ```
 
 use super::Context;
-use crate::error::ProtoError;
-use crate::protocol::{BatchObserveReply, ObserveReply, ReplyBody};
+use crate::session::Mode;
+use octopus_protocol::ProtoError;
+use octopus_protocol::{BatchObserveReply, ObserveReply, ReplyBody};
 
 /// Reads the observation on the simulation thread (the env lives there).
 pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
     ctx.sim
         .call(|session| {
-            if let Some(batch) = &session.batch {
+            if let Mode::Batch(batch) = &session.mode {
                 return Ok(ReplyBody::BatchObserve(BatchObserveReply {
                     observations: batch.observations()?,
                 }));

@@ -11,23 +11,23 @@
 //! {"id":5,"type":"reset","data":{"observations":[[..],[..],[..]],"infos":[null,{"seed":11,"episode":0},null]}}
 //! ```
 
-use super::Context;
+use super::{Apply, Context};
 use crate::batch::Batch;
-use crate::error::ProtoError;
-use crate::protocol::{BatchResetReply, BatchResetRequest, ReplyBody, ResetReply, ResetRequest};
-use crate::session::Session;
+use crate::session::{Mode, Session};
+use octopus_protocol::ProtoError;
+use octopus_protocol::{BatchResetReply, BatchResetRequest, ReplyBody, ResetReply, ResetRequest};
 use octopus_sim::ResetOptions;
 
-impl ResetRequest {
+impl Apply for ResetRequest {
     /// Resets the environment on the simulation thread. In a batch, `seed`
     /// is the base seed: environment `i` gets `seed + i` (Gymnasium's
     /// vector envs do the same); with a `mask`, only the chosen
     /// environments are reset (each still with `seed + i`).
-    pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+    async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
                 let options = self.options.unwrap_or_default();
-                if let Some(batch) = session.batch.as_mut() {
+                if let Mode::Batch(batch) = &mut session.mode {
                     let mut seeds = derive_seeds(self.seed.map(|s| s.0), batch.len())?;
                     if let Some(mask) = &self.mask {
                         // The base seed reaches only the environments reset.
@@ -63,9 +63,9 @@ impl ResetRequest {
     }
 }
 
-impl BatchResetRequest {
+impl Apply for BatchResetRequest {
     /// Resets each environment of the batch with its own seed.
-    pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+    async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session: &mut Session| {
                 let batch = batch_of(session)?;
@@ -83,13 +83,14 @@ impl BatchResetRequest {
 
 /// The batch, or why this session has none (a list of seeds needs one).
 fn batch_of(session: &mut Session) -> Result<&mut Batch, ProtoError> {
-    if session.env.is_some() {
-        return Err(ProtoError::bad_request(
+    match &mut session.mode {
+        Mode::Batch(batch) => Ok(batch),
+        Mode::Single(_) => Err(ProtoError::bad_request(
             "`seeds` is for batches and this session has a single environment: send `seed`, \
              or make with `count`",
-        ));
+        )),
+        Mode::Idle => Err(ProtoError::no_env()),
     }
-    session.batch.as_mut().ok_or_else(ProtoError::no_env)
 }
 
 /// `seed + i` for environment `i`, or no seeds at all (each environment

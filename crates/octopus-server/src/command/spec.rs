@@ -9,14 +9,15 @@
 //! ```
 
 use super::Context;
-use crate::error::ProtoError;
-use crate::protocol::{BatchSpecReply, ReplyBody, SpecReply};
+use crate::session::Mode;
+use octopus_protocol::ProtoError;
+use octopus_protocol::{BatchSpecReply, ReplyBody, SpecReply};
 
 /// Copies the spec off the simulation thread.
 pub(crate) async fn apply(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
     ctx.sim
         .call(|session| {
-            if let Some(batch) = &session.batch {
+            if let Mode::Batch(batch) = &session.mode {
                 return Ok(ReplyBody::BatchSpec(BatchSpecReply {
                     spec: batch.spec().clone(),
                     count: batch.len(),

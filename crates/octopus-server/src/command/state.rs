@@ -9,9 +9,9 @@
 //! {"id":8,"type":"set_state","data":{}}
 //! ```
 
-use super::Context;
-use crate::error::{ErrorCode, ProtoError};
-use crate::protocol::{Empty, ReplyBody, SetStateRequest, StateReply};
+use super::{Apply, Context};
+use octopus_protocol::{Empty, ReplyBody, SetStateRequest, StateReply};
+use octopus_protocol::{ErrorCode, ProtoError};
 
 /// Snapshots the state on the simulation thread.
 pub(crate) async fn get(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
@@ -23,9 +23,9 @@ pub(crate) async fn get(ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         .await
 }
 
-impl SetStateRequest {
+impl Apply for SetStateRequest {
     /// Restores the state; the env refuses states that do not fit it.
-    pub(crate) async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
+    async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         ctx.sim
             .call(move |session| {
                 let env = session.env()?;

@@ -11,15 +11,17 @@ use super::episode::{unix_now, Abort, Live};
 use super::log::{LogLine, SummaryRecord};
 use super::seeds::{episode_seed, seed_hash};
 use super::{sanitize_agent, score, Evaluation};
-use crate::command::{Command, Context};
-use crate::encoding::Encoding;
-use crate::error::{ErrorCode, ProtoError};
+use crate::action::{Action, ActionRules, Clamp};
+use crate::command::Context;
 use crate::escape::Escaped;
-use crate::protocol::{
-    json_kind, ActionData, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply,
-    EvalStepReply, EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
+use crate::session::{Mode, SimHandle, Single};
+use octopus_protocol::encoding::Encoding;
+use octopus_protocol::Command;
+use octopus_protocol::{
+    ActionData, EpisodeResult, EpisodeStart, EvalHelloReply, EvalObserveReply, EvalStepReply,
+    EvaluationStatus, HelloRequest, ReplyBody, SpecReply, StepReply,
 };
-use crate::session::SimHandle;
+use octopus_protocol::{ErrorCode, ProtoError};
 use octopus_sim::{Env, ResetOptions};
 use std::sync::Arc;
 use std::time::Instant;
@@ -150,7 +152,7 @@ impl AgentRun {
         ctx: &Context<'_>,
     ) -> Result<ReplyBody, ProtoError> {
         let name = sanitize_agent(hello.agent.as_deref().or(hello.client.as_deref()));
-        let ReplyBody::Hello(mut reply) = hello.apply(ctx)? else {
+        let ReplyBody::Hello(mut reply) = crate::command::hello::reply(&hello, ctx)? else {
             return Err(ProtoError::internal("hello gave an unexpected reply"));
         };
         reply.capabilities = vec!["evaluation".to_string(), "spec".to_string()];
@@ -221,7 +223,14 @@ impl AgentRun {
                 "the next episode has started: send observe for its first observation",
             ));
         };
-        let action = to_action(&action)?;
+        // An evaluation session has no `make`: base64 actions are binary64, and there is no
+        // clamping to offer.
+        let rules = ActionRules {
+            len: self.eval.plan.scenes[live.scene_index].action_size,
+            clamp: Clamp::Unavailable,
+            encoding: Encoding::F64,
+        };
+        let action = Action::parse(&action, &rules)?;
         let think = arrived.saturating_duration_since(clock);
         if think > limit {
             // The deadline timer and this request raced; the timer's rule holds.
@@ -233,7 +242,7 @@ impl AgentRun {
         let (outcome, observation) = sim
             .call(move |session| {
                 let env = session.env()?;
-                let outcome = env.step(&action)?;
+                let outcome = env.step(action.values())?;
                 Ok((outcome, env.observation().to_vec()))
             })
             .await?;
@@ -284,7 +293,7 @@ impl AgentRun {
         }
     }
 
-    fn score(&self) -> crate::protocol::AgentScore {
+    fn score(&self) -> octopus_protocol::AgentScore {
         let labels: Vec<String> = self
             .eval
             .plan
@@ -342,7 +351,10 @@ impl AgentRun {
                     let env = Env::new(scene).map_err(|e| {
                         ProtoError::internal(format!("the suite's scene failed to build: {e}"))
                     })?;
-                    session.env = Some(env);
+                    session.mode = Mode::Single(Box::new(Single {
+                        env,
+                        recorder: None,
+                    }));
                 }
                 let env = session.env()?;
                 // The seed stays on this thread: only its hash is logged.
@@ -496,35 +508,4 @@ impl Drop for AgentRun {
             self.print_table(status);
         }
     }
-}
-
-/// The action as numbers; length and range are the environment's checks.
-/// A base64 action is binary64 (an evaluation session has no `make`).
-fn to_action(action: &ActionData) -> Result<Vec<f64>, ProtoError> {
-    let values = match action {
-        ActionData::Array(values) => values,
-        ActionData::Base64(text) => {
-            let values = Encoding::F64
-                .unpack_any(text)
-                .map_err(|e| ProtoError::bad_action(format!("action {e}")))?;
-            return match values.iter().position(|x| !x.is_finite()) {
-                Some(i) => Err(ProtoError::bad_action(format!(
-                    "action[{i}] is {}, expected a finite number in [0, 1]",
-                    values[i]
-                ))),
-                None => Ok(values),
-            };
-        }
-    };
-    values
-        .iter()
-        .enumerate()
-        .map(|(i, v)| match v.as_f64() {
-            Some(x) if x.is_finite() => Ok(x),
-            _ => Err(ProtoError::bad_action(format!(
-                "action[{i}] is {}, expected a finite number in [0, 1]",
-                if v.is_null() { "null" } else { json_kind(v) }
-            ))),
-        })
-        .collect()
 }

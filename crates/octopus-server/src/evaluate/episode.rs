@@ -3,7 +3,7 @@
 
 use super::log::{EpisodeRecord, ThinkStats};
 use super::score::aborted_score;
-use crate::protocol::{EpisodeResult, EpisodeStart};
+use octopus_protocol::{EpisodeResult, EpisodeStart};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 /// Why an episode was aborted (the log's `abort_reason`).

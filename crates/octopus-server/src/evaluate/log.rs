@@ -6,7 +6,7 @@
 //! `kill -9` loses at most the episode in flight, and lines from agents
 //! playing at the same time never interleave (one mutex for the file).
 
-use crate::protocol::{AgentScore, EpisodeResult};
+use octopus_protocol::{AgentScore, EpisodeResult};
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, SeekFrom, Write};

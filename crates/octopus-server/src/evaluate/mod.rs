@@ -26,8 +26,8 @@ pub mod verify;
 
 pub(crate) use agent::AgentRun;
 
-use crate::protocol::{PlanScene, SuitePlan};
 use log::ResultsLog;
+use octopus_protocol::{PlanScene, SuitePlan};
 use octopus_sim::Env;
 use std::fmt;
 use std::io::Write;
@@ -108,7 +108,8 @@ impl fmt::Debug for Evaluation {
     }
 }
 
-/// The evaluation mode of a [`crate::Config`]: a shared [`Evaluation`].
+/// The evaluation mode of a server ([`ServeOptions::evaluation`](crate::server::ServeOptions::evaluation)):
+/// a shared [`Evaluation`].
 /// Two modes are equal when they share the same evaluation.
 #[derive(Clone, Debug)]
 pub struct EvaluationMode(pub Arc<Evaluation>);

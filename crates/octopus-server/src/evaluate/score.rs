@@ -8,7 +8,7 @@
 //! the scene means, so every scene weighs the same whatever its episode count.
 
 use super::log::{LogLine, SummaryRecord};
-use crate::protocol::{AgentScore, EpisodeResult, SceneScore};
+use octopus_protocol::{AgentScore, EpisodeResult, SceneScore};
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 

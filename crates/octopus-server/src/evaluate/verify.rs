@@ -121,7 +121,7 @@ mod tests {
     use super::*;
     use crate::evaluate::log::EpisodeRecord;
     use crate::evaluate::suite::{Secret, SuiteFile};
-    use crate::protocol::EpisodeResult;
+    use octopus_protocol::EpisodeResult;
 
     fn suite(secret: &str) -> Suite {
         let file: SuiteFile = toml::from_str(

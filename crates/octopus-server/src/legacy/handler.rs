@@ -16,10 +16,10 @@ use super::reward_log::RewardLog;
 use super::LegacyConfig;
 use crate::connection::{Connection, FrameError};
 use crate::disk_quota::{quota_exceeded, SessionShare};
-use crate::error::ProtoError;
 use crate::limits::{Config, LEGACY_MAX_VALUES};
-use crate::session::SimHandle;
+use crate::session::{Mode, SimHandle, Single};
 use crate::shutdown::Shutdown;
+use octopus_protocol::ProtoError;
 use octopus_sim::{Env, EpisodeStatus, ResetOptions};
 use std::sync::Arc;
 use tokio::sync::OwnedSemaphorePermit;
@@ -179,7 +179,10 @@ impl Handler {
                 n_state: env.observation().len(),
                 n_action: env.spec().action_space.shape.iter().product(),
             };
-            session.env = Some(env);
+            session.mode = Mode::Single(Box::new(Single {
+                env,
+                recorder: None,
+            }));
             Ok(task)
         })
         .await

@@ -22,7 +22,7 @@ pub mod reward_log;
 
 use crate::connection::Connection;
 use crate::limits::{Config, DEFAULT_LEGACY_SCENE, LEGACY_MAX_LINE_BYTES};
-use crate::server::{accept, AcceptErrors, Shared};
+use crate::listen::{accept, AcceptErrors, Shared};
 use handler::{Handler, Stop};
 use std::sync::Arc;
 use tokio::net::TcpListener;

@@ -25,12 +25,23 @@ pub struct TestServer {
 
 impl TestServer {
     pub async fn start(config: Config) -> TestServer {
+        Self::start_with(config, Default::default()).await
+    }
+
+    /// A server with adapters (evaluation mode, the legacy port) besides protocol v1.
+    pub async fn start_with(
+        config: Config,
+        options: octopus_server::server::ServeOptions,
+    ) -> TestServer {
         let listener = TcpListener::bind("127.0.0.1:0").await.expect("bind");
         let addr = listener.local_addr().expect("addr");
         let (stop, stopped) = oneshot::channel::<()>();
-        let task = tokio::spawn(octopus_server::server::run(listener, config, async move {
+        let shutdown = async move {
             let _ = stopped.await;
-        }));
+        };
+        let task = tokio::spawn(octopus_server::server::run_with(
+            listener, config, shutdown, options,
+        ));
         TestServer {
             addr,
             stop: Some(stop),

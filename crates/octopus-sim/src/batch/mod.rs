@@ -47,7 +47,7 @@ use crate::error::{BatchError, SceneError};
 use crate::forces::Base;
 use crate::kernel::envs::{EnvsKernel, LANES};
 use crate::kernel::Sweep;
-use crate::scene::{IntegratorKind, Scene};
+use crate::scene::Scene;
 use crate::{Env, EnvSpec, EnvState, EpisodeStatus, ResetInfo, ResetOptions, StepOutcome};
 use group::Group;
 
@@ -94,10 +94,7 @@ impl EnvBatch {
         let (scene, spec) = template.shared();
         let dynamics: &Dynamics = template.dynamics();
         let layout = dynamics.layout;
-        let in_lanes = matches!(
-            scene.integrator.method,
-            IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler
-        );
+        let in_lanes = scene.integrator.method.in_kernel_layout();
         let kernel = dynamics.kernel().filter(|_| in_lanes);
         let shared = Shared {
             layout,

@@ -13,7 +13,7 @@ pub(crate) use episode::{Episode, Model};
 use crate::dynamics::Dynamics;
 use crate::error::{EnvError, SceneError};
 use crate::integrators::{ActionProgress, Stepper};
-use crate::scene::{IntegratorKind, Scene};
+use crate::scene::Scene;
 use std::sync::Arc;
 
 /// An octopus arm environment built from one scene.
@@ -76,9 +76,10 @@ impl Env {
         // NOTE: methods that update the state entry by entry integrate in the kernels' own
         // layout (the same bits, fewer copies per evaluation); the others in the observation's
         // (ROS2 with the arm's declared Jacobian structure).
-        let arrays = match scene.integrator.method {
-            IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler => dynamics.arrays_len(),
-            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => None,
+        let arrays = if scene.integrator.method.in_kernel_layout() {
+            dynamics.arrays_len()
+        } else {
+            None
         };
         let stepper = match arrays {
             Some(len) => Stepper::new(&scene.integrator, len),

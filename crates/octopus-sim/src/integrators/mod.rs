@@ -10,6 +10,20 @@
 //! - [`Ros2`]: a two-stage L-stable Rosenbrock-W method of order 2 for the stiff muscle and
 //!   pressure springs, fixed step, Jacobian by finite differences at every step (banded for a
 //!   system that declares its [`Sparsity`]).
+//!
+//! # How to add an integrator
+//! Integrators are chosen by name in the scene and dispatched by `match`, not through a
+//! registry, so a new method touches these places (the compiler finds every `match`):
+//! 1. `integrators/<name>.rs`: the method's struct with its preallocated buffers and
+//!    `impl Integrator`; declare the module here, add a [`Stepper`] variant and its arms
+//!    (`new`, `evaluations` and the `Integrator` impl below).
+//! 2. `scene/types.rs`: an [`IntegratorKind`] variant, in `ALL` and `name`.
+//! 3. Its arm in `IntegratorKind::in_kernel_layout` below (whether it can integrate in the
+//!    compiled kernels' layout; envs and batches ask this) and its arms in `cost.rs` (its
+//!    evaluations per step and its buffers: the server admits work by these estimates, so
+//!    they must hold).
+//! 4. Tell users: `method` in `protocol/SCENE.md` and `protocol/schema/scene.schema.json`;
+//!    its energy and convergence checks in `tests/`.
 
 mod band;
 mod dopri5;
@@ -116,6 +130,19 @@ pub(crate) fn fixed_slice(progress: &mut ActionProgress, steps: u32, budget: u32
     progress.steps_taken += n;
     progress.done = progress.steps_taken >= steps;
     n
+}
+
+impl IntegratorKind {
+    /// Whether the method updates the state entry by entry, so that it can integrate in the
+    /// compiled kernels' own layout (the same bits, fewer copies per evaluation) and a batch
+    /// can step it in SIMD lanes. The others integrate in the observation's layout (ROS2 with
+    /// the arm's declared Jacobian structure).
+    pub fn in_kernel_layout(self) -> bool {
+        match self {
+            IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler => true,
+            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => false,
+        }
+    }
 }
 
 /// The integrator a scene asked for.

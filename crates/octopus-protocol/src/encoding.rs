@@ -9,7 +9,7 @@
 //!
 //! This module only turns floats into bytes and back; what an action value
 //! may be (finite, in [0, 1]) is checked where actions are validated
-//! (`command::step`).
+//! (the server's `action.rs`).
 
 use crate::error::ProtoError;
 use base64::engine::general_purpose::STANDARD;

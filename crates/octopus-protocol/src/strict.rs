@@ -19,6 +19,7 @@
 //!    writes an object, so an object written where the input had an array
 //!    was read from that array, and is refused by its path.
 
+use crate::error::json_kind;
 use serde::de::{
     self, value::BorrowedStrDeserializer, DeserializeOwned, DeserializeSeed, Deserializer,
     EnumAccess, IntoDeserializer, MapAccess, SeqAccess, VariantAccess, Visitor,
@@ -73,19 +74,11 @@ impl fmt::Display for Path<'_> {
     }
 }
 
-fn kind(v: &Value) -> &'static str {
-    match v {
-        Value::Null => "null",
-        Value::Bool(_) => "a boolean",
-        Value::Number(_) => "a number",
-        Value::String(_) => "a string",
-        Value::Array(_) => "an array",
-        Value::Object(_) => "an object",
-    }
-}
-
 fn not_an_object(path: &Path<'_>, got: &Value) -> Error {
-    de::Error::custom(format!("`{path}` must be an object, got {}", kind(got)))
+    de::Error::custom(format!(
+        "`{path}` must be an object, got {}",
+        json_kind(got)
+    ))
 }
 
 /// Layer 2: an object in what `T` writes where the input has an array.
