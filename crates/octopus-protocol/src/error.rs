@@ -145,8 +145,8 @@ impl ProtoError {
     }
 }
 
-/// Maps the simulation's errors to protocol errors; the sim's messages
-/// already say what was wrong and what was expected.
+/// Maps the simulation's errors to protocol errors. The message is the sim's own (one wording
+/// for a library user and a client alike: it says what was wrong and what was expected).
 impl From<octopus_sim::EnvError> for ProtoError {
     fn from(e: octopus_sim::EnvError) -> Self {
         use octopus_sim::EnvError;
@@ -163,20 +163,7 @@ impl From<octopus_sim::EnvError> for ProtoError {
             // client's request being refused, not a server bug.
             _ => ErrorCode::BadRequest,
         };
-        let message = match &e {
-            EnvError::NoEpisode => {
-                "no episode has started in this environment: send reset before step".to_string()
-            }
-            EnvError::EpisodeOver => {
-                "the episode is over (terminated or truncated): send reset to start a new one"
-                    .to_string()
-            }
-            EnvError::ActionLength { got, expected } => {
-                format!("action has {got} values, expected {expected}")
-            }
-            other => other.to_string(),
-        };
-        ProtoError::new(code, message)
+        ProtoError::new(code, e.to_string())
     }
 }
 

@@ -119,10 +119,10 @@ pub enum CatalogueError {
 #[non_exhaustive]
 pub enum EnvError {
     /// `step` before the first `reset`.
-    #[error("no episode is running: call reset first")]
+    #[error("no episode has started in this environment: reset it before stepping")]
     NoEpisode,
     /// `step` after the episode terminated or was truncated.
-    #[error("the episode is over (terminated or truncated): call reset to start a new one")]
+    #[error("the episode is over (terminated or truncated): reset to start a new one")]
     EpisodeOver,
     /// The action vector has the wrong length.
     #[error("action has {got} values, expected {expected}")]
