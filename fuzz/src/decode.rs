@@ -3,7 +3,7 @@
 
 use crate::reply;
 use octopus_protocol::{Reply, Request};
-use octopus_server::ErrorCode;
+use octopus_protocol::ErrorCode;
 
 /// Checks every UTF-8 line of `data` (lines that are not UTF-8 never reach the parser: the
 /// framing refuses them, see the `frame` target).

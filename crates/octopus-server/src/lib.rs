@@ -64,6 +64,4 @@ pub mod shutdown;
 
 pub use error::Error;
 pub use limits::Config;
-/// The wire types of protocol v1 (the `octopus-protocol` crate).
-pub use octopus_protocol as protocol;
 pub use octopus_protocol::{ErrorCode, ProtoError, PROTOCOL_VERSION};
