@@ -36,10 +36,16 @@ import sysconfig
 import tempfile
 import threading
 from pathlib import Path
-from typing import IO, Any, List, Optional, Tuple, Union
+from collections import deque
+from typing import IO, Any, Deque, List, Optional, Tuple, Union
 
 from .client import DEFAULT_HOST, DEFAULT_PORT, DEFAULT_TIMEOUT, Client
 from .errors import OctopusArmError
+
+#: Stdout lines of a :class:`LocalServer` kept from its start (its address lines among them).
+STDOUT_HEAD = 16
+#: Latest stdout lines of a :class:`LocalServer` kept after the first :data:`STDOUT_HEAD`.
+STDOUT_TAIL = 1000
 
 __all__ = [
     "LocalServer",
@@ -127,7 +133,10 @@ class LocalServer:
         args: The command line.
         proc: The :class:`subprocess.Popen`.
         stdout_lines: Its stdout so far (the first line is the address; with
-            ``--legacy-port`` the second is the legacy one, see :meth:`legacy_address`).
+            ``--legacy-port`` the second is the legacy one, see :meth:`legacy_address`):
+            the first :data:`STDOUT_HEAD` lines and the last :data:`STDOUT_TAIL`, so that a
+            server that runs for months (an evaluation server prints a line per agent) does
+            not grow this process without bound.
 
     With ``die_with_parent`` (Linux) the server gets SIGTERM when the process that started it
     dies, even by SIGKILL, so that a crashed Ray worker leaves no server behind.
@@ -157,16 +166,19 @@ class LocalServer:
             stderr=self.stderr,
             preexec_fn=_parent_death_signal() if die_with_parent else None,
         )
-        self.stdout_lines: List[str] = []
-        # The reader thread appends to stdout_lines and notifies; waiters wake on each line
-        # and at end of file instead of polling.
+        self._head: List[str] = []
+        self._tail: "Deque[str]" = deque(maxlen=STDOUT_TAIL)
+        # Lines read so far, kept or not: wait_for_line's position survives the tail's turning.
+        self._stdout_count = 0
+        # The reader thread appends a line and notifies; waiters wake on each line and at end
+        # of file instead of polling.
         self._stdout_changed = threading.Condition()
         self._stdout_closed = False
         self._reader = threading.Thread(target=self._read_stdout, name="octopus-stdout", daemon=True)
         self._reader.start()
         with self._stdout_changed:
-            self._stdout_changed.wait_for(lambda: self.stdout_lines or self._stdout_closed, startup_timeout)
-            first = self.stdout_lines[0] if self.stdout_lines else None
+            self._stdout_changed.wait_for(lambda: self._head or self._stdout_closed, startup_timeout)
+            first = self._head[0] if self._head else None
         if first is None:
             exited = self._stdout_closed
             log = self.log()
@@ -184,11 +196,28 @@ class LocalServer:
             raise ServerStartError(f"unexpected first line {first!r} from `{' '.join(self.args)}`\n{log}")
         self.host, self.port = _address(m)
 
+    @property
+    def stdout_lines(self) -> List[str]:
+        """A copy of the stdout lines kept (see the class's attributes)."""
+        with self._stdout_changed:
+            return self._head + list(self._tail)
+
+    def _lines_since(self, seen: int) -> List[str]:
+        """The kept lines after the first ``seen`` read (the lock held); lines that were
+        dropped from the tail meanwhile are skipped."""
+        kept = self._head + list(self._tail)
+        dropped = self._stdout_count - len(kept)
+        if seen < len(self._head):
+            return kept[seen:]
+        return kept[max(seen - dropped, len(self._head)) :]
+
     def _read_stdout(self) -> None:
         assert self.proc.stdout is not None
         for raw in self.proc.stdout:
+            line = raw.decode("utf-8", "replace").rstrip("\n")
             with self._stdout_changed:
-                self.stdout_lines.append(raw.decode("utf-8", "replace").rstrip("\n"))
+                (self._head if len(self._head) < STDOUT_HEAD else self._tail).append(line)
+                self._stdout_count += 1
                 self._stdout_changed.notify_all()
         with self._stdout_changed:
             self._stdout_closed = True
@@ -208,16 +237,17 @@ class LocalServer:
 
         def ready() -> bool:
             nonlocal seen, found
-            for line in self.stdout_lines[seen:]:
+            for line in self._lines_since(seen):
                 seen += 1
                 found = regex.search(line)
                 if found:
                     return True
+            seen = self._stdout_count
             return self._stdout_closed
 
         with self._stdout_changed:
             self._stdout_changed.wait_for(ready, timeout)
-            lines = list(self.stdout_lines)
+            lines = self.stdout_lines
             closed = self._stdout_closed
         if found is None:
             why = "exited" if closed else f"printed nothing like it within {timeout} s"

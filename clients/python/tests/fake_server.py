@@ -64,8 +64,9 @@ class FakeServer:
             self.connections += 1
             self._conns.append(conn)
             t = threading.Thread(target=self._run, args=(conn,), daemon=True)
-            t.start()
+            # Listed before it runs, so wait_handlers sees every handler that has answered.
             self._threads.append(t)
+            t.start()
 
     def _run(self, conn: socket.socket) -> None:
         try:
@@ -77,6 +78,13 @@ class FakeServer:
                 conn.close()
             except OSError:
                 pass
+
+    def wait_handlers(self, timeout: float = 60.0) -> None:
+        """Waits until every connection's handler has returned (its client closed and every
+        line it sent is in ``received``); fails if one is still running after ``timeout``."""
+        for t in list(self._threads):
+            t.join(timeout=timeout)
+            assert not t.is_alive(), f"a handler still runs after {timeout} s"
 
     def close(self) -> None:
         self._stop.set()

@@ -40,7 +40,7 @@ def test_request_is_one_compact_json_line_with_increasing_ids():
         c.request("make", {"scene": "food", "overrides": {"pressure": 1.5}})
         c.request("spec")
         c._abort()
-        time.sleep(0.05)
+        srv.wait_handlers()
     assert srv.received[0] == b'{"id":1,"type":"observe"}'
     assert srv.received[1] == b'{"id":2,"type":"make","data":{"scene":"food","overrides":{"pressure":1.5}}}'
     assert json.loads(srv.received[2]) == {"id": 3, "type": "spec"}
@@ -174,7 +174,7 @@ def test_commands_send_the_documented_data_and_unpack_replies():
             assert c.get_state() == {"t": 1}
             assert c.set_state({"t": 1}) is None
             assert c.spec() == spec
-        time.sleep(0.05)
+        srv.wait_handlers()
     sent = [json.loads(line) for line in srv.received]
     assert sent[0]["data"] == {"protocol": 1, "client": f"octopus_arm-python/{__version__}"}
     assert sent[1]["data"] == {"scene": "food", "overrides": {"pressure": 2}, "clamp_actions": True}
@@ -191,7 +191,7 @@ def test_make_and_reset_without_arguments_send_empty_data():
         with Client(srv.host, srv.port, timeout=5) as c:
             c.make()
             c.reset()
-        time.sleep(0.05)
+        srv.wait_handlers()
     assert json.loads(srv.received[0])["data"] == {}
     assert json.loads(srv.received[1])["data"] == {}
 
@@ -375,7 +375,7 @@ def test_context_manager_sends_close_and_close_is_idempotent():
             assert c.connected
         assert not c.connected
         c.close()
-        time.sleep(0.05)
+        srv.wait_handlers()
     assert [json.loads(x)["type"] for x in srv.received] == ["close"]
 
 

@@ -47,6 +47,35 @@ def test_the_address_and_the_legacy_address_are_parsed(tmp_path: Path) -> None:
     assert (tmp_path / "argv.txt").read_text() == "serve --port 0 --legacy-port 0"
 
 
+def test_stdout_kept_is_bounded_and_wait_for_line_sees_every_line(tmp_path: Path) -> None:
+    # An evaluation server prints a line per agent for as long as it runs: the client keeps
+    # the first lines (its addresses) and the latest ones, not all of them.
+    from octopus_arm.server import STDOUT_HEAD, STDOUT_TAIL
+
+    total = STDOUT_HEAD + 3 * STDOUT_TAIL
+    binary = fake_binary(
+        tmp_path,
+        f"""
+        print("listening on 127.0.0.1:4242", flush=True)
+        for i in range(1, {total}):
+            print(f"line {{i}}", flush=(i % 97 == 0))
+        print("done", flush=True)
+        """,
+    )
+    with spawn_server(binary=binary) as srv:
+        srv.wait_for_line(r"^done$")
+        lines = srv.stdout_lines
+        assert len(lines) == STDOUT_HEAD + STDOUT_TAIL
+        assert lines[0] == "listening on 127.0.0.1:4242"
+        assert lines[STDOUT_HEAD - 1] == f"line {STDOUT_HEAD - 1}"
+        assert lines[-1] == "done"
+        assert lines[STDOUT_HEAD] == f"line {total - STDOUT_TAIL + 1}"
+        # A line still kept is found; one dropped from the middle is not.
+        assert srv.wait_for_line(rf"^line {total - 1}$")
+        with pytest.raises(ServerStartError):
+            srv.wait_for_line(rf"^line {STDOUT_HEAD + 1}$", timeout=0.5)
+
+
 def test_wait_for_line_returns_the_first_match(tmp_path: Path) -> None:
     binary = fake_binary(
         tmp_path,
