@@ -4,43 +4,17 @@
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
+
+mod common;
+use common::Served;
 
 fn octopus() -> Command {
     Command::new(env!("CARGO_BIN_EXE_octopus"))
 }
 
-/// A running `octopus serve` and the address it printed.
-struct Served {
-    child: Child,
-    addr: String,
-}
-
 impl Served {
-    fn start(args: &[&str]) -> Served {
-        let mut child = octopus()
-            .arg("serve")
-            .args(["--port", "0"])
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn octopus");
-        let stdout = child.stdout.take().expect("stdout");
-        let mut first = String::new();
-        BufReader::new(stdout)
-            .read_line(&mut first)
-            .expect("read first line");
-        let addr = first
-            .trim_end()
-            .strip_prefix("listening on ")
-            .unwrap_or_else(|| panic!("unexpected first line {first:?}"))
-            .to_string();
-        assert!(addr.starts_with("127.0.0.1:"), "{addr}");
-        Served { child, addr }
-    }
-
     fn connect(&self) -> (BufReader<TcpStream>, TcpStream) {
         let s = TcpStream::connect(&self.addr).expect("connect");
         s.set_read_timeout(Some(Duration::from_secs(30)))
@@ -69,14 +43,6 @@ impl Served {
             }
             std::thread::sleep(Duration::from_millis(20));
         }
-    }
-}
-
-impl Drop for Served {
-    fn drop(&mut self) {
-        // Never leave a server behind when a test fails.
-        let _ = self.child.kill();
-        let _ = self.child.wait();
     }
 }
 
@@ -205,22 +171,8 @@ fn binding_beyond_loopback_needs_a_token() {
 
 #[test]
 fn the_token_can_come_from_the_environment() {
-    let mut child = octopus()
-        .args(["serve", "--port", "0", "--log-level", "warn"])
-        .env("OCTOPUS_TOKEN", "from-env")
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn");
-    let mut first = String::new();
-    BufReader::new(child.stdout.take().expect("stdout"))
-        .read_line(&mut first)
-        .expect("first line");
-    let addr = first
-        .trim_end()
-        .trim_start_matches("listening on ")
-        .to_string();
-    let s = TcpStream::connect(&addr).expect("connect");
+    let served = Served::start_with_env(&["--log-level", "warn"], &[("OCTOPUS_TOKEN", "from-env")]);
+    let s = TcpStream::connect(&served.addr).expect("connect");
     s.set_read_timeout(Some(Duration::from_secs(30)))
         .expect("timeout");
     let (mut r, mut w) = (BufReader::new(s.try_clone().expect("clone")), s);
@@ -232,8 +184,6 @@ fn the_token_can_come_from_the_environment() {
         serde_json::json!({"type": "hello", "data": {"protocol": 1, "token": "from-env"}}),
     );
     assert_eq!(v["type"], "hello");
-    let _ = child.kill();
-    let _ = child.wait();
 }
 
 #[test]

@@ -5,10 +5,13 @@ use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Write};
 use std::net::TcpStream;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Command, Output};
 use std::time::Duration;
 
 use octopus_sim::Scene;
+
+mod common;
+use common::Served;
 
 fn octopus(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_octopus"))
@@ -299,40 +302,7 @@ fn render_frames_prints_one_line_for_all_frames() {
     assert!(stdout.lines().count() <= 6, "{stdout}");
 }
 
-/// A running `octopus serve` and its addresses.
-struct Served {
-    child: Child,
-    addr: String,
-    legacy: Option<String>,
-}
-
 impl Served {
-    fn start(args: &[&str]) -> Served {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_octopus"))
-            .args(["serve", "--port", "0", "--log-level", "warn"])
-            .args(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("spawn octopus");
-        let mut out = BufReader::new(child.stdout.take().expect("stdout"));
-        let mut line = String::new();
-        out.read_line(&mut line).expect("first line");
-        let addr = line.trim().trim_start_matches("listening on ").to_string();
-        let legacy = args.contains(&"--legacy-port").then(|| {
-            let mut line = String::new();
-            out.read_line(&mut line).expect("second line");
-            line.trim()
-                .trim_start_matches("legacy listening on ")
-                .to_string()
-        });
-        Served {
-            child,
-            addr,
-            legacy,
-        }
-    }
-
     fn request(&self, lines: &[Value]) -> Vec<Value> {
         let s = TcpStream::connect(&self.addr).expect("connect");
         s.set_read_timeout(Some(Duration::from_secs(60))).unwrap();
@@ -350,16 +320,11 @@ impl Served {
     }
 }
 
-impl Drop for Served {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
 #[test]
 fn serve_registers_scene_files_by_name() {
     let served = Served::start(&[
+        "--log-level",
+        "warn",
         "--scenes",
         &xml_dir().display().to_string(),
         "--scene",
@@ -501,6 +466,8 @@ fn a_2006_file_steps_identically_by_name_inline_and_on_the_legacy_port() {
     // default scene and on the legacy port; clients name it, never its path.
     let file = xml("reach-m30.xml");
     let served = Served::start(&[
+        "--log-level",
+        "warn",
         "--scene",
         &file,
         "--legacy-port",
