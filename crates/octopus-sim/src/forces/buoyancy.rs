@@ -1,5 +1,6 @@
 //! Buoyancy: `f_b = m a_g ĵ` strictly below the surface, zero at and above it.
 
+use super::{Stage, Term};
 use crate::bodies::Bodies;
 
 /// Buoyancy that cancels gravity in water.
@@ -19,6 +20,16 @@ impl Buoyancy {
                 b.force[i].y += self.g * b.mass[i];
             }
         }
+    }
+}
+
+impl Term for Buoyancy {
+    const NAME: &'static str = "buoyancy";
+    const STAGE: Stage = Stage::Weight;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
     }
 }
 

@@ -5,7 +5,7 @@
 //! across it (`k_n`), each part with the quadratic law; the base pair has none; food is isotropic
 //! with `k_n`.
 
-use super::{ForceTerm, TermInputs};
+use super::{ForceTerm, Stage, Term, TermInputs};
 use crate::bodies::Bodies;
 use crate::laws::FrictionLaw;
 
@@ -105,6 +105,26 @@ pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
             }))
         }
         _ => {}
+    }
+}
+
+impl Term for IsotropicFriction {
+    const NAME: &'static str = "isotropic_friction";
+    const STAGE: Stage = Stage::Friction;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
+    }
+}
+
+impl Term for AnisotropicFriction {
+    const NAME: &'static str = "anisotropic_friction";
+    const STAGE: Stage = Stage::Friction;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
     }
 }
 

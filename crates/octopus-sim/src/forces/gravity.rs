@@ -1,5 +1,6 @@
 //! Gravity: `f_g = −m a_g ĵ` on every particle.
 
+use super::{Stage, Term};
 use crate::bodies::Bodies;
 
 /// Gravity with acceleration `g`.
@@ -17,6 +18,16 @@ impl Gravity {
                 b.force[i].y += (-self.g) * b.mass[i];
             }
         }
+    }
+}
+
+impl Term for Gravity {
+    const NAME: &'static str = "gravity";
+    const STAGE: Stage = Stage::Weight;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
     }
 }
 

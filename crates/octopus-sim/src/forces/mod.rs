@@ -6,15 +6,15 @@
 //! each term says which kernel [`Stage`] it is compiled into.
 //!
 //! # How to add a term
-//! 1. `forces/<name>.rs`: the term's struct with `apply(&self, b: &mut Bodies)` and
-//!    `pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>)`; declare the module
-//!    here and add a variant to [`ForceTerm`] (its `apply`, `name` and `stage`).
-//! 2. Register it: one entry in [`TERMS`], at its place in the application order (the order
-//!    of the floating-point sums, so it is part of every pinned result).
-//! 3. Its constants (`constants.rs`): a field of `Constants` with its unit and default, the
-//!    default in `Default`, and its name in the list below them; its 2006 name, if the 2006
-//!    program had it, in `XML_CONSTANT_NAMES` (`scene/xml.rs`); a sign rule, if any, in
-//!    `scene/validate.rs`.
+//! 1. `forces/<name>.rs`: the term's struct with its law, `impl Term` (its name, its kernel
+//!    [`Stage`] and `add_forces`) and `pub(crate) fn assemble(a: &TermInputs, terms: &mut
+//!    Vec<ForceTerm>)`.
+//! 2. Register it here: `mod <name>;`, a line in [`force_terms!`] (its [`ForceTerm`] variant)
+//!    and its assembler in [`TERMS`], at its place in the application order (the order of the
+//!    floating-point sums, so it is part of every pinned result).
+//! 3. Its constants: one line each in the `constants!` table (`constants.rs`: doc with unit,
+//!    name, 2006 default); its 2006 name, if the 2006 program had it, in `XML_CONSTANT_NAMES`
+//!    (`scene/xml.rs`); a sign rule, if any, in `scene/validate.rs`.
 //! 4. Until the compiled kernels learn it (`kernel/mod.rs`, "How to add a term" there), a
 //!    `ForceTerm::<Name>(_) => return None` arm in `ArmKernel::compile`: a scene with the term
 //!    is then not compiled and runs on the reference terms ([`ForceTerm::apply`], item by
@@ -87,10 +87,56 @@ pub enum Stage {
     Weight,
 }
 
-/// One force term, as assembled for a scene. A term that a scene does not need is simply not
-/// in its list.
-#[derive(Debug, Clone, PartialEq)]
-pub enum ForceTerm {
+/// A force law as the dynamics applies it: its name, the kernel stage it is compiled into,
+/// and how it adds its forces. Each term's file implements it; [`force_terms!`] registers the
+/// type as a [`ForceTerm`] variant.
+pub trait Term {
+    /// A short name (for diagnostics and counters).
+    const NAME: &'static str;
+    /// The kernel stage the term is compiled into.
+    const STAGE: Stage;
+    /// Adds this term's forces to `b` (`activation`: the muscles' inputs, one per muscle).
+    fn add_forces(&mut self, b: &mut Bodies, activation: &[f64]);
+}
+
+/// Declares [`ForceTerm`], one variant per term type, with its `apply`, `stage` and `name`
+/// read from each type's [`Term`] impl.
+macro_rules! force_terms {
+    ($($(#[doc = $doc:expr])+ $variant:ident($ty:ty),)*) => {
+        /// One force term, as assembled for a scene. A term that a scene does not need is
+        /// simply not in its list.
+        #[derive(Debug, Clone, PartialEq)]
+        pub enum ForceTerm {
+            $($(#[doc = $doc])+ $variant($ty),)*
+        }
+
+        impl ForceTerm {
+            /// Adds this term's forces to `b`.
+            #[inline]
+            pub fn apply(&mut self, b: &mut Bodies, activation: &[f64]) {
+                match self {
+                    $(ForceTerm::$variant(t) => t.add_forces(b, activation),)*
+                }
+            }
+
+            /// The kernel stage the term is compiled into.
+            pub fn stage(&self) -> Stage {
+                match self {
+                    $(ForceTerm::$variant(_) => <$ty as Term>::STAGE,)*
+                }
+            }
+
+            /// A short name (for diagnostics and counters).
+            pub fn name(&self) -> &'static str {
+                match self {
+                    $(ForceTerm::$variant(_) => <$ty as Term>::NAME,)*
+                }
+            }
+        }
+    };
+}
+
+force_terms! {
     /// Compartment pressure.
     Pressure(Pressure),
     /// Muscles.
@@ -107,46 +153,4 @@ pub enum ForceTerm {
     Buoyancy(Buoyancy),
     /// Gravity and buoyancy together, only where they do not cancel.
     Weight(NetWeight),
-}
-
-impl ForceTerm {
-    /// Adds this term's forces to `b`.
-    #[inline]
-    pub fn apply(&mut self, b: &mut Bodies, activation: &[f64]) {
-        match self {
-            ForceTerm::Pressure(t) => t.apply(b),
-            ForceTerm::Muscles(t) => t.apply(b, activation),
-            ForceTerm::IsotropicFriction(t) => t.apply(b),
-            ForceTerm::AnisotropicFriction(t) => t.apply(b),
-            ForceTerm::Repulsion(t) => t.apply(b),
-            ForceTerm::Gravity(t) => t.apply(b),
-            ForceTerm::Buoyancy(t) => t.apply(b),
-            ForceTerm::Weight(t) => t.apply(b),
-        }
-    }
-
-    /// The kernel stage the term is compiled into.
-    pub fn stage(&self) -> Stage {
-        match self {
-            ForceTerm::Pressure(_) => Stage::Pressure,
-            ForceTerm::Muscles(_) => Stage::Muscles,
-            ForceTerm::IsotropicFriction(_) | ForceTerm::AnisotropicFriction(_) => Stage::Friction,
-            ForceTerm::Repulsion(_) => Stage::Repulsion,
-            ForceTerm::Gravity(_) | ForceTerm::Buoyancy(_) | ForceTerm::Weight(_) => Stage::Weight,
-        }
-    }
-
-    /// A short name (for diagnostics and counters).
-    pub fn name(&self) -> &'static str {
-        match self {
-            ForceTerm::Pressure(_) => "pressure",
-            ForceTerm::Muscles(_) => "muscles",
-            ForceTerm::IsotropicFriction(_) => "isotropic_friction",
-            ForceTerm::AnisotropicFriction(_) => "anisotropic_friction",
-            ForceTerm::Repulsion(_) => "repulsion",
-            ForceTerm::Gravity(_) => "gravity",
-            ForceTerm::Buoyancy(_) => "buoyancy",
-            ForceTerm::Weight(_) => "weight",
-        }
-    }
 }

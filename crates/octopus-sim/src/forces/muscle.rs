@@ -6,7 +6,7 @@
 //! constants as they are and no damping; the legacy model scales them per muscle (see
 //! [`MuscleCoefficients::legacy`]) and damps.
 
-use super::{ForceTerm, TermInputs};
+use super::{ForceTerm, Stage, Term, TermInputs};
 use crate::bodies::Bodies;
 use crate::laws::MuscleLaw;
 
@@ -149,6 +149,16 @@ pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
             min_length: k.muscle_min_length,
             muscles,
         }));
+    }
+}
+
+impl Term for Muscles {
+    const NAME: &'static str = "muscles";
+    const STAGE: Stage = Stage::Muscles;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, activation: &[f64]) {
+        self.apply(b, activation);
     }
 }
 

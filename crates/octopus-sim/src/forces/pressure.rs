@@ -5,7 +5,7 @@
 //! Legacy: magnitude `sgn(A) sgn(P) sqrt(|P|)` with `P = k_p (|A| − |A_des|)`, along the two
 //! unnormalised rotated edges.
 
-use super::{ForceTerm, TermInputs};
+use super::{ForceTerm, Stage, Term, TermInputs};
 use crate::bodies::Bodies;
 use crate::laws::PressureLaw;
 use crate::math::{quad_area, rot_cw, sgn};
@@ -98,6 +98,16 @@ pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
             k: a.constants.pressure,
             compartments,
         }));
+    }
+}
+
+impl Term for Pressure {
+    const NAME: &'static str = "pressure";
+    const STAGE: Stage = Stage::Pressure;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
     }
 }
 

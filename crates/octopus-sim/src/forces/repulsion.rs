@@ -1,7 +1,7 @@
 //! Inter-particle repulsion: `k_r / d^{p_r}` along the separation, for every pair of active
 //! particles (arm and food) closer than `T_r`.
 
-use super::{ForceTerm, TermInputs};
+use super::{ForceTerm, Stage, Term, TermInputs};
 use crate::bodies::Bodies;
 
 /// Pairwise repulsion with a sort-and-sweep broad phase.
@@ -154,6 +154,16 @@ pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
         terms.push(ForceTerm::Repulsion(Repulsion::all_pairs(kr, pr, tr)));
     } else if kr != 0.0 {
         terms.push(ForceTerm::Repulsion(Repulsion::new(kr, pr, tr)));
+    }
+}
+
+impl Term for Repulsion {
+    const NAME: &'static str = "repulsion";
+    const STAGE: Stage = Stage::Repulsion;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
     }
 }
 

@@ -7,7 +7,7 @@
 //! is not always `F`, and its square-root pressure amplifies that last-bit difference to
 //! `1e-1` within 100 actions (measured), which would move the pinned legacy trajectories.
 
-use super::{Buoyancy, ForceTerm, Gravity, TermInputs};
+use super::{Buoyancy, ForceTerm, Gravity, Stage, Term, TermInputs};
 use crate::bodies::Bodies;
 use crate::laws::Variant;
 
@@ -42,6 +42,16 @@ pub(crate) fn assemble(a: &TermInputs, terms: &mut Vec<ForceTerm>) {
         terms.push(ForceTerm::Buoyancy(Buoyancy { g, surface }));
     } else if g != 0.0 {
         terms.push(ForceTerm::Weight(NetWeight { g, surface }));
+    }
+}
+
+impl Term for NetWeight {
+    const NAME: &'static str = "weight";
+    const STAGE: Stage = Stage::Weight;
+
+    #[inline]
+    fn add_forces(&mut self, b: &mut Bodies, _activation: &[f64]) {
+        self.apply(b);
     }
 }
 
