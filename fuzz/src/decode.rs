@@ -2,8 +2,7 @@
 //! `Request::parse`.
 
 use crate::reply;
-use octopus_protocol::{Reply, Request};
-use octopus_protocol::ErrorCode;
+use octopus_protocol::{ErrorCode, Reply, Request};
 
 /// Checks every UTF-8 line of `data` (lines that are not UTF-8 never reach the parser: the
 /// framing refuses them, see the `frame` target).
