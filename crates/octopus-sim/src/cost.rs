@@ -13,8 +13,8 @@
 //! and for sizing slices of work, not a promise: a caller that must bound time measures it.
 
 use crate::bodies::Layout;
-use crate::integrators::BandShape;
-use crate::scene::{IntegratorKind, Scene};
+use crate::integrators::CostInputs;
+use crate::scene::Scene;
 
 /// Heap bytes an env holds besides its arrays: the scene, task trackers and small vectors.
 const BASE_BYTES: u64 = 4 * 1024;
@@ -74,40 +74,30 @@ impl EnvCost {
         let particles = layout.particles();
         let spec = scene.integrator;
         let band = layout.ros2_band_shape();
-        let (own, shared) = integrator_bytes(spec.method, n, &band);
+        let evaluation = EVALUATION_NS + EVALUATION_NS_PER_PARTICLE * particles as f64;
+        let method = spec.method.cost(&CostInputs {
+            state_len: n,
+            evaluation_ns: evaluation,
+            band: &band,
+            band_ns_per_unit: BAND_NS_PER_UNIT,
+            steps_per_action: spec.steps_per_action,
+        });
         // RK4 and symplectic Euler integrate in the kernels' own layout (see `Env::new`).
         let arrays = spec.method.in_kernel_layout();
-        let stage_vectors = match spec.method {
-            IntegratorKind::Rk4 => 5,
-            IntegratorKind::SymplecticEuler => 1,
-            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => 0,
-        };
         // An env keeps an observation buffer of its own only when the task appends values.
         let appended = scene.task.observation_names().len() as u64;
         let observation = if appended > 0 { 8 * (n + appended) } else { 0 };
         let clone_bytes = BASE_BYTES
             + observation
             + n * CLONE_BYTES_PER_ELEMENT
-            + own
-            + crate::kernel::extra_heap_bytes(layout, stage_vectors, arrays);
-        let fresh_bytes =
-            clone_bytes + FRESH_BASE_BYTES + (n + appended) * FRESH_BYTES_PER_ELEMENT + shared;
-        let evaluation = EVALUATION_NS + EVALUATION_NS_PER_PARTICLE * particles as f64;
-        let ns_per_integrator_step = match spec.method {
-            IntegratorKind::Rk4 => 4.0 * evaluation,
-            IntegratorKind::SymplecticEuler => evaluation,
-            IntegratorKind::Dopri5 => 6.0 * evaluation,
-            // A banded Jacobian from a few grouped evaluations, its factorisation and two
-            // solves: linear in the arm.
-            IntegratorKind::Ros2 => {
-                band.evaluations_per_step() as f64 * evaluation
-                    + band.linear_work() * BAND_NS_PER_UNIT
-            }
-        };
-        let max_integrator_steps_per_action = match spec.method {
-            IntegratorKind::Dopri5 => crate::integrators::DOPRI5_MAX_STEPS,
-            _ => spec.steps_per_action,
-        };
+            + method.own_bytes
+            + crate::kernel::extra_heap_bytes(layout, method.kernel_stage_vectors, arrays);
+        let fresh_bytes = clone_bytes
+            + FRESH_BASE_BYTES
+            + (n + appended) * FRESH_BYTES_PER_ELEMENT
+            + method.shared_bytes;
+        let ns_per_integrator_step = method.ns_per_step;
+        let max_integrator_steps_per_action = method.max_steps_per_action;
         EnvCost {
             state_len: layout.state_len(),
             observation_len: layout.state_len() + appended as usize,
@@ -137,23 +127,10 @@ impl EnvCost {
     }
 }
 
-/// Heap bytes of an integrator's buffers for a state of length `n`: those each env holds,
-/// and those clones share (ROS2's plan).
-fn integrator_bytes(method: IntegratorKind, n: u64, band: &BandShape) -> (u64, u64) {
-    match method {
-        // k1..k4 and a stage.
-        IntegratorKind::Rk4 => (5 * 8 * n, 0),
-        // Seven stages, a stage sum and the candidate.
-        IntegratorKind::Dopri5 => (9 * 8 * n, 0),
-        // The derivative.
-        IntegratorKind::SymplecticEuler => (8 * n, 0),
-        IntegratorKind::Ros2 => (band.own_bytes(), band.shared_bytes()),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::IntegratorKind;
 
     #[test]
     fn bigger_scenes_cost_more() {

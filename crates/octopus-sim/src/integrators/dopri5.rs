@@ -10,8 +10,9 @@
 //! start because the activation changes there. The system is autonomous, so the stage times
 //! `c_i` never enter.
 
-use super::{ActionProgress, Integrator, OdeSystem};
+use super::{ActionProgress, CostInputs, Integrator, Method, MethodCost, OdeSystem};
 use crate::kernel::vector::add_scaled;
+use crate::scene::IntegratorSpec;
 
 const A: [[f64; 6]; 7] = [
     [0.0; 6],
@@ -223,6 +224,31 @@ impl Integrator for Dopri5 {
 /// `v += s · k`.
 fn add_scaled_in_place(v: &mut [f64], s: f64, k: &[f64]) {
     crate::kernel::vector::axpy(v, s, k);
+}
+
+impl Method for Dopri5 {
+    const IN_KERNEL_LAYOUT: bool = false;
+
+    fn build(spec: &IntegratorSpec, dim: usize) -> Self {
+        let (rtol, atol) = spec.tolerances();
+        Dopri5::new(dim, rtol, atol)
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn cost(c: &CostInputs) -> MethodCost {
+        MethodCost {
+            // Seven stages, a stage sum and the candidate.
+            own_bytes: 9 * 8 * c.state_len,
+            shared_bytes: 0,
+            kernel_stage_vectors: 0,
+            ns_per_step: 6.0 * c.evaluation_ns,
+            // Adaptive: an action may take up to the controller's cap of steps.
+            max_steps_per_action: MAX_STEPS,
+        }
+    }
 }
 
 #[cfg(test)]

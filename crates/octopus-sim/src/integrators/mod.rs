@@ -12,16 +12,14 @@
 //!   system that declares its [`Sparsity`]).
 //!
 //! # How to add an integrator
-//! Integrators are chosen by name in the scene and dispatched by `match`, not through a
-//! registry, so a new method touches these places (the compiler finds every `match`):
-//! 1. `integrators/<name>.rs`: the method's struct with its preallocated buffers and
-//!    `impl Integrator`; declare the module here, add a [`Stepper`] variant and its arms
-//!    (`new`, `evaluations` and the `Integrator` impl below).
-//! 2. `scene/types.rs`: an [`IntegratorKind`] variant, in `ALL` and `name`.
-//! 3. Its arm in `IntegratorKind::in_kernel_layout` below (whether it can integrate in the
-//!    compiled kernels' layout; envs and batches ask this) and its arms in `cost.rs` (its
-//!    evaluations per step and its buffers: the server admits work by these estimates, so
-//!    they must hold).
+//! 1. `integrators/<name>.rs`: the method's struct with its preallocated buffers, `impl
+//!    Integrator` (how it advances) and `impl Method` (how it is built from the scene, whether
+//!    it integrates in the kernels' layout, and its cost: the server admits work by that
+//!    estimate, so it must hold).
+//! 2. Register it: `mod <name>;` and one line in [`integrators!`] below.
+//! 3. Name it: an [`IntegratorKind`] variant of the same name in `scene/types.rs` (its name in
+//!    scene files, and in `ALL`); the registry's matches are exhaustive, so the compiler says
+//!    if either half is missing.
 //! 4. Tell users: `method` in `protocol/SCENE.md` and `protocol/schema/scene.schema.json`;
 //!    its energy and convergence checks in `tests/`.
 
@@ -132,22 +130,129 @@ pub(crate) fn fixed_slice(progress: &mut ActionProgress, steps: u32, budget: u32
     n
 }
 
-impl IntegratorKind {
-    /// Whether the method updates the state entry by entry, so that it can integrate in the
-    /// compiled kernels' own layout (the same bits, fewer copies per evaluation) and a batch
-    /// can step it in SIMD lanes. The others integrate in the observation's layout (ROS2 with
-    /// the arm's declared Jacobian structure).
-    pub fn in_kernel_layout(self) -> bool {
-        match self {
-            IntegratorKind::Rk4 | IntegratorKind::SymplecticEuler => true,
-            IntegratorKind::Dopri5 | IntegratorKind::Ros2 => false,
-        }
-    }
+/// What the cost model knows of an arm, for a method to estimate its share.
+#[derive(Debug, Clone, Copy)]
+pub struct CostInputs<'a> {
+    /// Length of the state vector.
+    pub state_len: u64,
+    /// Reference nanoseconds of one derivative evaluation of this arm.
+    pub evaluation_ns: f64,
+    /// The arm's Jacobian band (for implicit methods).
+    pub band: &'a BandShape,
+    /// Reference nanoseconds per unit of [`BandShape::linear_work`].
+    pub band_ns_per_unit: f64,
+    /// The scene's nominal integrator steps per action.
+    pub steps_per_action: u32,
 }
 
-/// The integrator a scene asked for.
-#[derive(Debug, Clone)]
-pub enum Stepper {
+/// A method's share of an environment's cost estimate ([`crate::EnvCost`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MethodCost {
+    /// Heap bytes of the method's buffers that each environment holds.
+    pub own_bytes: u64,
+    /// Heap bytes that clones of an environment share (ROS2's plan).
+    pub shared_bytes: u64,
+    /// Stage vectors the compiled kernels keep in their own layout for it (0 for a method
+    /// that does not integrate in that layout).
+    pub kernel_stage_vectors: u64,
+    /// Reference nanoseconds of one integrator step.
+    pub ns_per_step: f64,
+    /// The most integrator steps one action can take.
+    pub max_steps_per_action: u32,
+}
+
+/// An integration method as a scene chooses it: how it is built, where it integrates and what
+/// it costs. Each method's file implements it; [`integrators!`] registers it.
+pub trait Method: Integrator + Sized {
+    /// Whether the method updates the state entry by entry, so that it can integrate in the
+    /// compiled kernels' own layout (the same bits, fewer copies per evaluation) and a batch
+    /// can step it in SIMD lanes. Otherwise it integrates in the observation's layout.
+    const IN_KERNEL_LAYOUT: bool;
+    /// The method of `spec` for a state of length `dim`, with no declared structure.
+    fn build(spec: &IntegratorSpec, dim: usize) -> Self;
+    /// The method of `spec` for `sys` (by default: for its state length).
+    fn for_system<S: OdeSystem + ?Sized>(spec: &IntegratorSpec, sys: &S) -> Self {
+        Self::build(spec, sys.dim())
+    }
+    /// Derivative evaluations made so far (for benchmarks).
+    fn evaluations(&self) -> u64;
+    /// Its share of an environment's cost estimate.
+    fn cost(inputs: &CostInputs) -> MethodCost;
+}
+
+/// Declares [`Stepper`], one variant per method, each named as its [`IntegratorKind`]
+/// variant, and the dispatch from a kind to its [`Method`] impl.
+macro_rules! integrators {
+    ($($(#[doc = $doc:expr])+ $variant:ident($ty:ty),)*) => {
+        /// The integrator a scene asked for.
+        #[derive(Debug, Clone)]
+        pub enum Stepper {
+            $($(#[doc = $doc])+ $variant($ty),)*
+        }
+
+        impl Stepper {
+            /// The integrator of `spec` for a state of length `dim`, with no declared
+            /// structure (ROS2 takes its Jacobian as dense; see [`Stepper::for_system`]).
+            pub fn new(spec: &IntegratorSpec, dim: usize) -> Self {
+                match spec.method {
+                    $(IntegratorKind::$variant => Stepper::$variant(<$ty as Method>::build(spec, dim)),)*
+                }
+            }
+
+            /// The integrator of `spec` for `sys` (its state length and, for ROS2, its
+            /// declared structure).
+            pub fn for_system<S: OdeSystem + ?Sized>(spec: &IntegratorSpec, sys: &S) -> Self {
+                match spec.method {
+                    $(IntegratorKind::$variant => {
+                        Stepper::$variant(<$ty as Method>::for_system(spec, sys))
+                    })*
+                }
+            }
+
+            /// Derivative evaluations made so far (for benchmarks).
+            pub fn evaluations(&self) -> u64 {
+                match self {
+                    $(Stepper::$variant(i) => i.evaluations(),)*
+                }
+            }
+        }
+
+        impl Integrator for Stepper {
+            fn advance_slice<S: OdeSystem + ?Sized>(
+                &mut self,
+                sys: &mut S,
+                y: &mut [f64],
+                h: f64,
+                steps: u32,
+                progress: &mut ActionProgress,
+                budget: u32,
+            ) -> bool {
+                match self {
+                    $(Stepper::$variant(i) => i.advance_slice(sys, y, h, steps, progress, budget),)*
+                }
+            }
+        }
+
+        impl IntegratorKind {
+            /// Whether the method can integrate in the compiled kernels' own layout
+            /// ([`Method::IN_KERNEL_LAYOUT`]); envs and batches ask this.
+            pub fn in_kernel_layout(self) -> bool {
+                match self {
+                    $(IntegratorKind::$variant => <$ty as Method>::IN_KERNEL_LAYOUT,)*
+                }
+            }
+
+            /// The method's share of an environment's cost estimate ([`Method::cost`]).
+            pub fn cost(self, inputs: &CostInputs) -> MethodCost {
+                match self {
+                    $(IntegratorKind::$variant => <$ty as Method>::cost(inputs),)*
+                }
+            }
+        }
+    };
+}
+
+integrators! {
     /// Classic RK4.
     Rk4(Rk4),
     /// Dormand–Prince 5(4).
@@ -156,60 +261,6 @@ pub enum Stepper {
     SymplecticEuler(SymplecticEuler),
     /// ROS2.
     Ros2(Ros2),
-}
-
-impl Stepper {
-    /// The integrator of `spec` for a state of length `dim`, with no declared structure (ROS2
-    /// takes its Jacobian as dense; see [`Stepper::for_system`]).
-    pub fn new(spec: &IntegratorSpec, dim: usize) -> Self {
-        match spec.method {
-            IntegratorKind::Rk4 => Stepper::Rk4(Rk4::new(dim)),
-            IntegratorKind::Dopri5 => {
-                let (rtol, atol) = spec.tolerances();
-                Stepper::Dopri5(Dopri5::new(dim, rtol, atol))
-            }
-            IntegratorKind::SymplecticEuler => Stepper::SymplecticEuler(SymplecticEuler::new(dim)),
-            IntegratorKind::Ros2 => Stepper::Ros2(Ros2::new(dim)),
-        }
-    }
-
-    /// The integrator of `spec` for `sys` (its state length and, for ROS2, its declared
-    /// structure).
-    pub fn for_system<S: OdeSystem + ?Sized>(spec: &IntegratorSpec, sys: &S) -> Self {
-        match spec.method {
-            IntegratorKind::Ros2 => Stepper::Ros2(Ros2::for_system(sys)),
-            _ => Self::new(spec, sys.dim()),
-        }
-    }
-
-    /// Derivative evaluations made so far (for benchmarks).
-    pub fn evaluations(&self) -> u64 {
-        match self {
-            Stepper::Rk4(i) => i.evaluations,
-            Stepper::Dopri5(i) => i.evaluations,
-            Stepper::SymplecticEuler(i) => i.evaluations,
-            Stepper::Ros2(i) => i.evaluations,
-        }
-    }
-}
-
-impl Integrator for Stepper {
-    fn advance_slice<S: OdeSystem + ?Sized>(
-        &mut self,
-        sys: &mut S,
-        y: &mut [f64],
-        h: f64,
-        steps: u32,
-        progress: &mut ActionProgress,
-        budget: u32,
-    ) -> bool {
-        match self {
-            Stepper::Rk4(i) => i.advance_slice(sys, y, h, steps, progress, budget),
-            Stepper::Dopri5(i) => i.advance_slice(sys, y, h, steps, progress, budget),
-            Stepper::SymplecticEuler(i) => i.advance_slice(sys, y, h, steps, progress, budget),
-            Stepper::Ros2(i) => i.advance_slice(sys, y, h, steps, progress, budget),
-        }
-    }
 }
 
 #[cfg(test)]

@@ -3,8 +3,9 @@
 //! The arithmetic follows the 2006 program element by element (`y + (h/2) k1`, …, and
 //! `y + (h/6)(((k1 + 2 k2) + 2 k3) + k4)`), so that the legacy variant rounds the same way.
 
-use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
+use super::{fixed_slice, ActionProgress, CostInputs, Integrator, Method, MethodCost, OdeSystem};
 use crate::kernel::vector::{add_scaled, rk4_update};
+use crate::scene::IntegratorSpec;
 
 /// RK4 with preallocated stage buffers.
 #[derive(Debug, Clone)]
@@ -62,6 +63,29 @@ impl Integrator for Rk4 {
             self.step(sys, y, h);
         }
         progress.done
+    }
+}
+
+impl Method for Rk4 {
+    const IN_KERNEL_LAYOUT: bool = true;
+
+    fn build(_spec: &IntegratorSpec, dim: usize) -> Self {
+        Rk4::new(dim)
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn cost(c: &CostInputs) -> MethodCost {
+        MethodCost {
+            // k1..k4 and a stage.
+            own_bytes: 5 * 8 * c.state_len,
+            shared_bytes: 0,
+            kernel_stage_vectors: 5,
+            ns_per_step: 4.0 * c.evaluation_ns,
+            max_steps_per_action: c.steps_per_action,
+        }
     }
 }
 

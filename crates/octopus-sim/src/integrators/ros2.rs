@@ -40,7 +40,8 @@ mod plan;
 
 use std::sync::Arc;
 
-use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
+use super::{fixed_slice, ActionProgress, CostInputs, Integrator, Method, MethodCost, OdeSystem};
+use crate::scene::IntegratorSpec;
 use banded::Banded;
 use dense::Dense;
 use plan::Plan;
@@ -222,6 +223,35 @@ impl Integrator for Ros2 {
             self.step(sys, y, h);
         }
         progress.done
+    }
+}
+
+impl Method for Ros2 {
+    const IN_KERNEL_LAYOUT: bool = false;
+
+    fn build(_spec: &IntegratorSpec, dim: usize) -> Self {
+        Ros2::new(dim)
+    }
+
+    fn for_system<S: OdeSystem + ?Sized>(_spec: &IntegratorSpec, sys: &S) -> Self {
+        Ros2::for_system(sys)
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn cost(c: &CostInputs) -> MethodCost {
+        MethodCost {
+            own_bytes: c.band.own_bytes(),
+            shared_bytes: c.band.shared_bytes(),
+            kernel_stage_vectors: 0,
+            // A banded Jacobian from a few grouped evaluations, its factorisation and two
+            // solves: linear in the arm.
+            ns_per_step: c.band.evaluations_per_step() as f64 * c.evaluation_ns
+                + c.band.linear_work() * c.band_ns_per_unit,
+            max_steps_per_action: c.steps_per_action,
+        }
     }
 }
 

@@ -8,8 +8,9 @@
 //! that names its coordinates as runs ([`OdeSystem::coordinate_runs`]) is updated block by
 //! block in vector registers, with the same operations.
 
-use super::{fixed_slice, ActionProgress, Integrator, OdeSystem};
+use super::{fixed_slice, ActionProgress, CostInputs, Integrator, Method, MethodCost, OdeSystem};
 use crate::kernel::vector::symplectic_update;
+use crate::scene::IntegratorSpec;
 
 /// Symplectic Euler with a preallocated derivative buffer.
 #[derive(Debug, Clone)]
@@ -59,6 +60,29 @@ impl Integrator for SymplecticEuler {
             self.step(sys, y, h);
         }
         progress.done
+    }
+}
+
+impl Method for SymplecticEuler {
+    const IN_KERNEL_LAYOUT: bool = true;
+
+    fn build(_spec: &IntegratorSpec, dim: usize) -> Self {
+        SymplecticEuler::new(dim)
+    }
+
+    fn evaluations(&self) -> u64 {
+        self.evaluations
+    }
+
+    fn cost(c: &CostInputs) -> MethodCost {
+        MethodCost {
+            // The derivative.
+            own_bytes: 8 * c.state_len,
+            shared_bytes: 0,
+            kernel_stage_vectors: 1,
+            ns_per_step: c.evaluation_ns,
+            max_steps_per_action: c.steps_per_action,
+        }
     }
 }
 
