@@ -30,6 +30,18 @@ pub enum FrameError {
     Io(#[from] io::Error),
 }
 
+/// The kernel send buffer each connection asks for (`SO_SNDBUF`; Linux doubles it for its
+/// bookkeeping): replies a client has not read wait there, so this bounds them per connection
+/// (kernel memory, and the unread output of a client that stopped reading, which the write
+/// timeout then drops once a write blocks).
+///
+/// NOTE: left to autotuning (up to `net.ipv4.tcp_wmem`'s maximum, 4 MiB by default), a client
+/// that shrank its receive buffer after connecting made loopback TCP drop its 64 KiB segments
+/// and back off its retransmissions to tens of seconds: its requests then trickled in, every
+/// reply fitted the growing send buffer, no write ever blocked, and the server kept a client
+/// that never read for minutes (a test that expected the write timeout waited 120 s).
+pub const SEND_BUFFER_BYTES: usize = 1024 * 1024;
+
 /// A framed connection: reads `\n`-terminated lines, writes lines.
 #[derive(Debug)]
 pub struct Connection {
@@ -48,6 +60,9 @@ impl Connection {
         // coalesce (request/reply traffic is what Nagle's algorithm hurts).
         if let Err(e) = socket.set_nodelay(true) {
             tracing::debug!(cause = %e, "cannot set TCP_NODELAY");
+        }
+        if let Err(e) = socket2::SockRef::from(&socket).set_send_buffer_size(SEND_BUFFER_BYTES) {
+            tracing::debug!(cause = %e, "cannot set SO_SNDBUF");
         }
         Connection {
             stream: BufWriter::new(socket),
