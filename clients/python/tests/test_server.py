@@ -70,10 +70,11 @@ def test_stdout_kept_is_bounded_and_wait_for_line_sees_every_line(tmp_path: Path
         assert lines[STDOUT_HEAD - 1] == f"line {STDOUT_HEAD - 1}"
         assert lines[-1] == "done"
         assert lines[STDOUT_HEAD] == f"line {total - STDOUT_TAIL + 1}"
-        # A line still kept is found; one dropped from the middle is not.
+        # A line still kept is found; one dropped from the middle is not (everything up to
+        # "done" has been read, so looking once, without waiting, says so).
         assert srv.wait_for_line(rf"^line {total - 1}$")
         with pytest.raises(ServerStartError):
-            srv.wait_for_line(rf"^line {STDOUT_HEAD + 1}$", timeout=0.5)
+            srv.wait_for_line(rf"^line {STDOUT_HEAD + 1}$", timeout=0)
 
 
 def test_wait_for_line_returns_the_first_match(tmp_path: Path) -> None:
