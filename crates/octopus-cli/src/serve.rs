@@ -45,7 +45,11 @@ pub fn serve(args: ServeArgs) -> ExitCode {
         }
     }
     raise_file_limit(config.max_connections);
-    let runtime = match tokio::runtime::Runtime::new() {
+    let runtime = match tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .on_thread_start(octopus_server::thread_priority::runtime_thread)
+        .build()
+    {
         Ok(rt) => rt,
         Err(e) => {
             eprintln!("octopus: cannot start the async runtime: {e}");

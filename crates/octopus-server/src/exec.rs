@@ -43,13 +43,6 @@ pub const SLICE: Duration = Duration::from_micros(500);
 /// goes before them, but cannot bank idle time to monopolise the workers later.
 pub const SLEEPER_CREDIT: Duration = Duration::from_millis(2);
 
-/// How much lower than the rest of the server the workers run, as a `nice` increment of
-/// their threads (Linux). The reactor threads read requests, write replies and run the
-/// inline slices of light requests; simulation slices are what keeps a CPU busy. When
-/// both compete for a core, the scheduler should give it to the reactor, so that a light
-/// step is not queued behind the OS's time slice of someone's heavy one.
-pub const WORKER_NICE: i32 = 10;
-
 /// A unit of simulation work that runs in slices.
 pub trait Work: Send + 'static {
     /// What the work produces.
@@ -434,7 +427,7 @@ impl Executor {
             std::thread::Builder::new()
                 .name(format!("octopus-sim-{i}"))
                 .spawn(move || {
-                    lower_priority(WORKER_NICE);
+                    crate::thread_priority::simulation_worker();
                     worker(&shared)
                 })?;
         }
@@ -711,25 +704,6 @@ fn worker(shared: &Shared) {
             shared.wake.notify_all();
         }
     }
-}
-
-/// Lowers the calling thread's scheduling priority by `nice` (best effort: a thread may
-/// always lower its own priority, and where it cannot nothing else depends on it).
-#[allow(unsafe_code)] // getpriority/setpriority have no safe wrapper in nix
-fn lower_priority(nice: i32) {
-    #[cfg(target_os = "linux")]
-    {
-        // SAFETY: plain syscalls on the calling thread's own id; no memory is shared.
-        unsafe {
-            let tid = libc::gettid() as libc::id_t;
-            let now = libc::getpriority(libc::PRIO_PROCESS, tid);
-            if libc::setpriority(libc::PRIO_PROCESS, tid, now.saturating_add(nice)) != 0 {
-                tracing::debug!("could not lower the simulation workers' priority");
-            }
-        }
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = nice;
 }
 
 /// CPU time of the calling thread, in nanoseconds (0 if the clock cannot be read).

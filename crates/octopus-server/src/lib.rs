@@ -18,6 +18,7 @@
 //! - [`command`]: one module per command, each parsing and applying itself.
 //! - [`session`]: a session's environment and the handle its connection works it through.
 //! - [`exec`]: the executor: worker threads, a fair queue of sliced work, cancellation.
+//! - [`thread_priority`]: what the server's threads ask of the OS scheduler.
 //! - [`budget`]: memory budgets per session and per server.
 //! - [`preauth`]: connections waiting to authenticate on a server with a token.
 //! - [`escape`]: client-supplied text in log lines.
@@ -61,6 +62,7 @@ pub mod record;
 pub mod server;
 pub mod session;
 pub mod shutdown;
+pub mod thread_priority;
 
 pub use error::Error;
 pub use limits::Config;

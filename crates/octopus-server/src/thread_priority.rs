@@ -1,0 +1,148 @@
+//! How the server's threads ask the OS scheduler to treat them (Linux; elsewhere nothing).
+//!
+//! Two kinds of thread share the CPUs: the async runtime's threads (reading requests,
+//! writing replies, running the light steps inline, see [`crate::exec`]) and the simulation
+//! workers, which keep a CPU busy with whoever's heavy work. A light step's latency is
+//! mostly how soon its threads get a CPU when they wake up, so:
+//!
+//! - the workers run at a lower priority ([`WORKER_NICE`]), so that a contended core goes
+//!   to the runtime threads and the clients' own processes;
+//! - every server thread asks for a short scheduler slice ([`SCHED_SLICE`]). Since Linux
+//!   6.12 the fair scheduler (EEVDF) lets a thread that just got a CPU keep it for its
+//!   slice before a waking thread may take it (by default 0.75 ms × (1 + log2 CPUs), 1.5 ms
+//!   on 2 cores), whatever their priorities. A worker with a short slice gives its CPU up
+//!   within [`SCHED_SLICE`] when a runtime thread or a client wakes; a runtime thread with a
+//!   short slice preempts sooner. On the 2-core AMD EPYC guest of BENCHMARKS.md ("Fairness
+//!   under hostile load") the short worker slice alone took an honest client's step p99
+//!   under the hostile mix from 1.74 ms to 0.87 ms (the `batch` kind).
+//!
+//! Both are best effort: a thread may always lower its own priority and choose its slice
+//! within the kernel's range (0.1–100 ms), kernels before 6.12 ignore the slice, and where
+//! the call is refused (a seccomp filter) the thread runs as it is and nothing else depends
+//! on it.
+
+use std::time::Duration;
+
+/// How much lower than the rest of the server the simulation workers run, as a `nice`
+/// increment of their threads.
+pub const WORKER_NICE: i32 = 10;
+
+/// The scheduler slice every server thread asks for: the kernel's shortest. Costs a few
+/// more context switches when threads compete for a CPU, nothing when they do not.
+pub const SCHED_SLICE: Duration = Duration::from_micros(100);
+
+/// For a simulation worker: lowers the calling thread's priority by [`WORKER_NICE`] and
+/// asks for the short slice.
+pub fn simulation_worker() {
+    set_calling_thread(WORKER_NICE, SCHED_SLICE);
+}
+
+/// For a thread of the async runtime (`on_thread_start`): keeps its priority, asks for the
+/// short slice.
+pub fn runtime_thread() {
+    set_calling_thread(0, SCHED_SLICE);
+}
+
+/// `sched_attr` of `sched_setattr(2)`, its first published size (48 bytes).
+#[cfg(target_os = "linux")]
+#[repr(C)]
+struct SchedAttr {
+    size: u32,
+    policy: u32,
+    flags: u64,
+    nice: i32,
+    priority: u32,
+    /// For `SCHED_OTHER` (Linux ≥ 6.12): the requested slice, in nanoseconds.
+    runtime: u64,
+    deadline: u64,
+    period: u64,
+}
+
+/// Raises the calling thread's nice value by `nice` and asks for `slice`.
+#[allow(unsafe_code)] // sched_setattr and getpriority have no safe wrapper in libc or nix
+fn set_calling_thread(nice: i32, slice: Duration) {
+    #[cfg(target_os = "linux")]
+    {
+        // SAFETY: plain syscalls on the calling thread's own id; `attr` lives across the
+        // call and its `size` field says how much of it the kernel may read.
+        unsafe {
+            let tid = libc::gettid();
+            let now = libc::getpriority(libc::PRIO_PROCESS, tid as libc::id_t);
+            let attr = SchedAttr {
+                size: std::mem::size_of::<SchedAttr>() as u32,
+                policy: libc::SCHED_OTHER as u32,
+                flags: 0,
+                nice: now.saturating_add(nice).min(19),
+                priority: 0,
+                runtime: u64::try_from(slice.as_nanos()).unwrap_or(u64::MAX),
+                deadline: 0,
+                period: 0,
+            };
+            let set = libc::syscall(libc::SYS_sched_setattr, tid, &attr as *const SchedAttr, 0);
+            if set != 0 && nice != 0 {
+                // No sched_setattr (a filter refused it): the priority alone still matters.
+                let _ = libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, attr.nice);
+            }
+            if set != 0 {
+                tracing::debug!("could not set the scheduler slice of a server thread");
+            }
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (nice, slice);
+}
+
+#[cfg(all(test, target_os = "linux"))]
+mod tests {
+    use super::*;
+
+    /// The calling thread's nice value and scheduler slice in ns (0 where the kernel does
+    /// not report one: before Linux 6.12).
+    #[allow(unsafe_code)]
+    fn own_scheduling() -> (i32, u64) {
+        let mut attr = SchedAttr {
+            size: std::mem::size_of::<SchedAttr>() as u32,
+            policy: 0,
+            flags: 0,
+            nice: 0,
+            priority: 0,
+            runtime: 0,
+            deadline: 0,
+            period: 0,
+        };
+        // SAFETY: the kernel writes at most `size` bytes into `attr`, which outlives the call.
+        let got = unsafe {
+            libc::syscall(
+                libc::SYS_sched_getattr,
+                0,
+                &mut attr as *mut SchedAttr,
+                attr.size,
+                0,
+            )
+        };
+        assert_eq!(got, 0, "sched_getattr: {}", std::io::Error::last_os_error());
+        (attr.nice, attr.runtime)
+    }
+
+    #[test]
+    fn a_worker_is_niced_a_runtime_thread_is_not_and_both_ask_for_the_short_slice() {
+        let [worker, runtime] = [simulation_worker as fn(), runtime_thread].map(|set| {
+            std::thread::spawn(move || {
+                let before = own_scheduling();
+                set();
+                (before, own_scheduling())
+            })
+            .join()
+            .unwrap()
+        });
+        let ((nice_before, slice_before), (nice, slice)) = worker;
+        assert_eq!(nice, (nice_before + WORKER_NICE).min(19));
+        let ((runtime_nice_before, _), (runtime_nice, runtime_slice)) = runtime;
+        assert_eq!(runtime_nice, runtime_nice_before);
+        // A kernel that reports slices (Linux >= 6.12) must have taken the one asked for.
+        if slice_before != 0 {
+            assert_eq!(slice, SCHED_SLICE.as_nanos() as u64);
+            assert_eq!(runtime_slice, SCHED_SLICE.as_nanos() as u64);
+        }
+    }
+}
