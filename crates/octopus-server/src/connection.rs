@@ -42,6 +42,10 @@ pub enum FrameError {
 /// that never read for minutes (a test that expected the write timeout waited 120 s).
 pub const SEND_BUFFER_BYTES: usize = 1024 * 1024;
 
+/// The most of one reply line handed to the kernel before the writing task lets the
+/// runtime's other tasks run (see [`Connection::write_line`]).
+pub const WRITE_CHUNK: usize = 64 * 1024;
+
 /// A framed connection: reads `\n`-terminated lines, writes lines.
 #[derive(Debug)]
 pub struct Connection {
@@ -125,7 +129,10 @@ impl Connection {
 
     /// Takes one complete line out of the buffer, if there is one.
     fn parse_line(&mut self) -> Result<Option<String>, FrameError> {
-        let Some(pos) = memchr(b'\n', &self.buffer[self.searched..]).map(|p| p + self.searched)
+        // NOTE: memchr's SIMD search, not a byte loop: a batch's step line is megabytes,
+        // scanned on the reactor thread that also serves other connections' light steps.
+        let Some(pos) =
+            memchr::memchr(b'\n', &self.buffer[self.searched..]).map(|p| p + self.searched)
         else {
             self.searched = self.buffer.len();
             // No terminator yet. Refuse as soon as the buffer can no longer
@@ -154,9 +161,20 @@ impl Connection {
     /// NOTE: the line and its `\n` go out in one write. Written separately, a
     /// line longer than the write buffer left the lone `\n` waiting on Nagle's
     /// algorithm for the peer's delayed ACK (about 40 ms per large reply).
+    ///
+    /// A line longer than [`WRITE_CHUNK`] goes out a chunk at a time, and the task yields to
+    /// the runtime's other tasks between chunks: over loopback a write runs the receiver's
+    /// side of TCP too, so one `write` of a batch's multi-megabyte reply could keep its
+    /// runtime thread from other connections' light steps for milliseconds.
     pub async fn write_line(&mut self, mut line: Vec<u8>) -> io::Result<()> {
         line.push(b'\n');
-        self.stream.write_all(&line).await?;
+        let mut chunks = line.chunks(WRITE_CHUNK).peekable();
+        while let Some(chunk) = chunks.next() {
+            self.stream.write_all(chunk).await?;
+            if chunks.peek().is_some() {
+                tokio::task::yield_now().await;
+            }
+        }
         self.stream.flush().await
     }
 
@@ -193,11 +211,6 @@ impl Connection {
     }
 }
 
-/// Position of the first `byte` in `haystack`.
-fn memchr(byte: u8, haystack: &[u8]) -> Option<usize> {
-    haystack.iter().position(|&b| b == byte)
-}
-
 /// How [`Connection::closed`] saw the connection end.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Closed {
@@ -206,4 +219,55 @@ pub enum Closed {
     EndOfFile,
     /// The connection failed (a reset): the peer is gone.
     Failed,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio::net::TcpListener;
+
+    /// Two connected ends over loopback.
+    async fn pair(max_line: usize) -> (Connection, Connection) {
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let (client, accepted) = tokio::join!(TcpStream::connect(addr), listener.accept());
+        (
+            Connection::new(accepted.unwrap().0, max_line),
+            Connection::new(client.unwrap(), max_line),
+        )
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn lines_longer_than_a_write_chunk_arrive_whole_and_in_order() {
+        let (mut server, mut client) = pair(8 * WRITE_CHUNK).await;
+        // Lengths either side of the chunk boundaries, with a byte per position that says
+        // where it belongs, so a chunk lost, repeated or reordered changes the line.
+        let lengths = [
+            1,
+            WRITE_CHUNK - 1,
+            WRITE_CHUNK,
+            WRITE_CHUNK + 1,
+            3 * WRITE_CHUNK + 7,
+        ];
+        let lines: Vec<String> = lengths
+            .iter()
+            .map(|&n| (0..n).map(|i| char::from(b'a' + (i % 26) as u8)).collect())
+            .collect();
+        let sent = lines.clone();
+        let writer = tokio::spawn(async move {
+            for line in sent {
+                server.write_line(line.into_bytes()).await.unwrap();
+            }
+        });
+        for line in &lines {
+            let got = client.read_line().await.unwrap().expect("a line");
+            assert_eq!(got.len(), line.len());
+            assert!(
+                got == *line,
+                "a line of {} bytes arrived changed",
+                line.len()
+            );
+        }
+        writer.await.unwrap();
+    }
 }
