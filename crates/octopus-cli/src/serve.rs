@@ -56,6 +56,8 @@ pub fn serve(args: ServeArgs) -> ExitCode {
             return ExitCode::FAILURE;
         }
     };
+    // The accept loop runs on this thread, inside `block_on`.
+    octopus_server::thread_priority::runtime_thread();
     match runtime.block_on(serve_async(&args, config, evaluation_mode)) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
