@@ -5,6 +5,9 @@
 * An actor killed mid-run (``ray.kill``), an actor whose server is killed, and one whose
   server hangs are replaced: the run goes on, the failure is in ``infos``, and the replaced
   environments start exactly the episodes they would have played next.
+* With SB3 installed (the opt-in SB3 run): the SB3 ``VecEnv`` over Ray equals the one-server
+  SB3 ``VecEnv`` step for step, infos included; a killed actor ends its environments' episodes
+  in SB3's terms and the run goes on; PPO learns on it for a few steps.
 * Sharded evaluation: a suite's scenes split over two shards and merged give the
   ``octopus evaluate-summary`` of one server playing the whole suite, for a policy agent and
   a program agent.
@@ -207,6 +210,92 @@ def test_a_killed_actor_is_replaced_and_the_run_finishes(local_ray, server, mode
         np.testing.assert_array_equal(obs[3], episode_start(server, 43, 0))
     finally:
         envs.close()
+
+
+def test_the_sb3_vec_env_over_ray_equals_the_one_server_sb3_vec_env(local_ray, server):
+    pytest.importorskip("stable_baselines3")
+    from octopus_arm.ray.sb3 import OctopusArmRayVecEnv
+    from octopus_arm.sb3 import OctopusArmVecEnv
+
+    n = 3
+    local = OctopusArmVecEnv(n, scene(), server.host, server.port)
+    remote = OctopusArmRayVecEnv(n, scene(), num_actors=2, binary=str(octopus_bin()))
+    try:
+        assert remote.observation_space == local.observation_space
+        assert remote.action_space == local.action_space
+        local.seed(7)
+        remote.seed(7)
+        np.testing.assert_array_equal(remote.reset(), local.reset())
+        assert remote.reset_infos == local.reset_infos
+        rng = np.random.default_rng(3)
+        dones_seen = 0
+        for k in range(3 * LIMIT + 1):
+            actions = rng.uniform(0, 1, size=(n, local.action_space.shape[0]))
+            local.step_async(actions)
+            remote.step_async(actions)
+            want_obs, want_rewards, want_dones, want_infos = local.step_wait()
+            obs, rewards, dones, infos = remote.step_wait()
+            np.testing.assert_array_equal(obs, want_obs, err_msg=f"step {k}")
+            assert rewards.dtype == want_rewards.dtype and dones.dtype == want_dones.dtype
+            np.testing.assert_array_equal(rewards, want_rewards, err_msg=f"step {k}")
+            np.testing.assert_array_equal(dones, want_dones, err_msg=f"step {k}")
+            for i in range(n):
+                want, got = dict(want_infos[i]), dict(infos[i])
+                if want_dones[i]:
+                    dones_seen += 1
+                    np.testing.assert_array_equal(got.pop("terminal_observation"), want.pop("terminal_observation"))
+                assert got == want, f"step {k} env {i}"
+        assert dones_seen == 3 * n  # every environment crossed three autoresets
+    finally:
+        local.close()
+        remote.close()
+
+
+def test_a_killed_actor_ends_its_episodes_in_the_sb3_vec_env_over_ray(local_ray):
+    pytest.importorskip("stable_baselines3")
+    from octopus_arm.ray.sb3 import OctopusArmRayVecEnv
+
+    n = 4
+    env = OctopusArmRayVecEnv(n, scene(), num_actors=2, binary=str(octopus_bin()))
+    try:
+        env.seed(40)
+        env.reset()
+        actions = np.full((n, env.action_space.shape[0]), 0.5)
+        env.step_async(actions)
+        before, *_ = env.step_wait()
+        victim = env.vector_env.actor_info[1]
+        ray.kill(env.vector_env.actors[1])
+        wait_for(lambda: process_gone(victim["pid"]), "the killed actor to exit")
+        env.step_async(actions)
+        obs, rewards, dones, infos = env.step_wait()
+        assert list(dones) == [False, False, True, True] and list(rewards[2:]) == [0.0, 0.0]
+        for i in (2, 3):
+            assert "actor 1 (envs 2..3" in infos[i]["failure"]
+            assert infos[i]["TimeLimit.truncated"] is True
+            np.testing.assert_array_equal(infos[i]["terminal_observation"], before[i])
+            assert infos[i]["autoreset"] == {"seed": 40 + i, "episode_index": 1}
+        assert "failure" not in infos[0] and len(env.failures) == 1
+        for _ in range(2 * LIMIT):  # and the run goes on
+            env.step_async(actions)
+            obs, *_ = env.step_wait()
+            assert all(env.observation_space.contains(row) for row in obs)
+    finally:
+        env.close()
+
+
+def test_ppo_learns_on_the_sb3_vec_env_over_ray(local_ray):
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+
+    from octopus_arm.ray.sb3 import OctopusArmRayVecEnv
+
+    env = OctopusArmRayVecEnv(2, scene(), num_actors=2, binary=str(octopus_bin()))
+    try:
+        model = PPO("MlpPolicy", env, n_steps=8, batch_size=8, n_epochs=1, seed=0, device="cpu")
+        model.learn(total_timesteps=32)
+        assert model.num_timesteps >= 32
+    finally:
+        env.close()
 
 
 def test_a_hung_actor_is_replaced_after_the_step_timeout(local_ray):

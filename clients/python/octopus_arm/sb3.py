@@ -31,65 +31,35 @@ from .client import DEFAULT_TIMEOUT, Client
 from .gym import reset_info
 from .vector import OctopusArmVectorEnv
 
-__all__ = ["OctopusArmVecEnv"]
+__all__ = ["OctopusArmVecEnv", "VectorEnvVecEnv"]
 
 
-class OctopusArmVecEnv(VecEnv):
-    """``num_envs`` arms of one scene as an SB3 ``VecEnv`` (same-step autoreset, on the server).
+class VectorEnvVecEnv(VecEnv):
+    """What an SB3 ``VecEnv`` over one of this package's same-step vector envs does whatever
+    steps it: seeding, ``reset``, attributes and methods (shared by the environments), images.
 
-    Takes the arguments of :class:`~octopus_arm.vector.OctopusArmVectorEnv` (scene, host,
-    port, client, compartments, overrides, clamp_actions, reset_options, timeout,
-    finite_bounds, encoding, keepalive, token); the autoreset mode is always same-step.
-    Observation bounds default to finite (``finite_bounds=True``: SB3's ``check_env``
-    warns about infinite boxes; the server's observations are finite anyway).
+    Subclasses set :attr:`vector_env` and implement :meth:`step_wait`.
 
     Attributes:
-        vector_env: The Gymnasium vector env doing the work (its ``client`` is the
-            connection).
+        vector_env: The Gymnasium vector env doing the work.
         octopus_spec: The spec of each environment.
     """
 
-    def __init__(
-        self,
-        num_envs: int,
-        scene: Union[str, Mapping[str, Any], None] = "food",
-        host: Optional[str] = None,
-        port: Optional[int] = None,
-        *,
-        client: Optional[Client] = None,
-        finite_bounds: bool = True,
-        timeout: Optional[float] = DEFAULT_TIMEOUT,
-        render_mode: Optional[str] = None,
-        **kwargs: Any,
-    ) -> None:
-        if "autoreset_mode" in kwargs:
-            raise TypeError("OctopusArmVecEnv always uses same-step autoreset (SB3's convention)")
-        self.vector_env = OctopusArmVectorEnv(
-            num_envs,
-            scene,
-            host,
-            port,
-            client=client,
-            finite_bounds=finite_bounds,
-            timeout=timeout,
-            autoreset_mode="same_step",
-            render_mode=render_mode,
-            **kwargs,
-        )
-        self.octopus_spec = self.vector_env.octopus_spec
+    vector_env: Any
+    octopus_spec: Dict[str, Any]
+
+    def _init_vec_env(self, vector_env: Any, render_mode: Optional[str]) -> None:
+        self.vector_env = vector_env
+        self.octopus_spec = vector_env.octopus_spec
         self.render_mode = render_mode
-        super().__init__(
-            num_envs,
-            self.vector_env.single_observation_space,
-            self.vector_env.single_action_space,
+        VecEnv.__init__(
+            self,
+            vector_env.num_envs,
+            vector_env.single_observation_space,
+            vector_env.single_action_space,
         )
         self._actions: Optional[np.ndarray] = None
         self._started = False
-
-    @property
-    def client(self) -> Client:
-        """The server connection."""
-        return self.vector_env.client
 
     # ------------------------------------------------------------------ the VecEnv API
 
@@ -119,30 +89,11 @@ class OctopusArmVecEnv(VecEnv):
     def step_async(self, actions: np.ndarray) -> None:
         self._actions = np.asarray(actions, dtype=np.float64)
 
-    def step_wait(self):  # type: ignore[no-untyped-def]
+    def _take_actions(self) -> np.ndarray:
         if self._actions is None:
             raise RuntimeError("step_wait() without step_async()")
         actions, self._actions = self._actions, None
-        client = self.vector_env.client
-        obs, rewards, terminated, truncated, infos = client.step_batch(actions)
-        obs = np.asarray(obs, dtype=np.float64).reshape(self.num_envs, -1)
-        dones = np.logical_or(terminated, truncated)
-        out: List[Dict[str, Any]] = []
-        for i, info in enumerate(infos):
-            entry: Dict[str, Any] = {
-                "elapsed_steps": info["elapsed_steps"],
-                "eaten": info["eaten"],
-                "targets_hit": info["targets_hit"],
-                "reason": info.get("reason"),
-            }
-            if dones[i]:
-                entry["terminal_observation"] = np.asarray(client.final_observation(info), dtype=np.float64)
-                entry["TimeLimit.truncated"] = bool(truncated[i]) and not bool(terminated[i])
-                auto = info.get("autoreset")
-                if auto is not None:
-                    entry["autoreset"] = reset_info(auto)
-            out.append(entry)
-        return obs, np.asarray(rewards, dtype=np.float32), dones, out
+        return actions
 
     def close(self) -> None:
         self.vector_env.close()
@@ -182,3 +133,77 @@ class OctopusArmVecEnv(VecEnv):
             return [indices]
         return indices
 
+
+class OctopusArmVecEnv(VectorEnvVecEnv):
+    """``num_envs`` arms of one scene as an SB3 ``VecEnv`` (same-step autoreset, on the server).
+
+    Takes the arguments of :class:`~octopus_arm.vector.OctopusArmVectorEnv` (scene, host,
+    port, client, compartments, overrides, clamp_actions, reset_options, timeout,
+    finite_bounds, encoding, keepalive, token); the autoreset mode is always same-step.
+    Observation bounds default to finite (``finite_bounds=True``: SB3's ``check_env``
+    warns about infinite boxes; the server's observations are finite anyway).
+
+    Attributes:
+        vector_env: The Gymnasium vector env doing the work (its ``client`` is the
+            connection).
+        octopus_spec: The spec of each environment.
+    """
+
+    def __init__(
+        self,
+        num_envs: int,
+        scene: Union[str, Mapping[str, Any], None] = "food",
+        host: Optional[str] = None,
+        port: Optional[int] = None,
+        *,
+        client: Optional[Client] = None,
+        finite_bounds: bool = True,
+        timeout: Optional[float] = DEFAULT_TIMEOUT,
+        render_mode: Optional[str] = None,
+        **kwargs: Any,
+    ) -> None:
+        if "autoreset_mode" in kwargs:
+            raise TypeError("OctopusArmVecEnv always uses same-step autoreset (SB3's convention)")
+        vector_env = OctopusArmVectorEnv(
+            num_envs,
+            scene,
+            host,
+            port,
+            client=client,
+            finite_bounds=finite_bounds,
+            timeout=timeout,
+            autoreset_mode="same_step",
+            render_mode=render_mode,
+            **kwargs,
+        )
+        self._init_vec_env(vector_env, render_mode)
+
+    @property
+    def client(self) -> Client:
+        """The server connection."""
+        return self.vector_env.client
+
+    # ------------------------------------------------------------------ stepping
+
+    def step_wait(self):  # type: ignore[no-untyped-def]
+        actions = self._take_actions()
+        client = self.vector_env.client
+        obs, rewards, terminated, truncated, infos = client.step_batch(actions)
+        obs = np.asarray(obs, dtype=np.float64).reshape(self.num_envs, -1)
+        dones = np.logical_or(terminated, truncated)
+        out: List[Dict[str, Any]] = []
+        for i, info in enumerate(infos):
+            entry: Dict[str, Any] = {
+                "elapsed_steps": info["elapsed_steps"],
+                "eaten": info["eaten"],
+                "targets_hit": info["targets_hit"],
+                "reason": info.get("reason"),
+            }
+            if dones[i]:
+                entry["terminal_observation"] = np.asarray(client.final_observation(info), dtype=np.float64)
+                entry["TimeLimit.truncated"] = bool(truncated[i]) and not bool(terminated[i])
+                auto = info.get("autoreset")
+                if auto is not None:
+                    entry["autoreset"] = reset_info(auto)
+            out.append(entry)
+        return obs, np.asarray(rewards, dtype=np.float32), dones, out
