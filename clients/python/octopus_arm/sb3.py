@@ -38,7 +38,7 @@ class VectorEnvVecEnv(VecEnv):
     """What an SB3 ``VecEnv`` over one of this package's same-step vector envs does whatever
     steps it: seeding, ``reset``, attributes and methods (shared by the environments), images.
 
-    Subclasses set :attr:`vector_env` and implement :meth:`step_wait`.
+    Subclasses build the vector env, pass it to ``__init__`` and implement :meth:`step_wait`.
 
     Attributes:
         vector_env: The Gymnasium vector env doing the work.
@@ -48,12 +48,11 @@ class VectorEnvVecEnv(VecEnv):
     vector_env: Any
     octopus_spec: Dict[str, Any]
 
-    def _init_vec_env(self, vector_env: Any, render_mode: Optional[str]) -> None:
+    def __init__(self, vector_env: Any, render_mode: Optional[str] = None) -> None:
         self.vector_env = vector_env
         self.octopus_spec = vector_env.octopus_spec
         self.render_mode = render_mode
-        VecEnv.__init__(
-            self,
+        super().__init__(
             vector_env.num_envs,
             vector_env.single_observation_space,
             vector_env.single_action_space,
@@ -176,7 +175,7 @@ class OctopusArmVecEnv(VectorEnvVecEnv):
             render_mode=render_mode,
             **kwargs,
         )
-        self._init_vec_env(vector_env, render_mode)
+        super().__init__(vector_env, render_mode)
 
     @property
     def client(self) -> Client:

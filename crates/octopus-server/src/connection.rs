@@ -158,9 +158,10 @@ impl Connection {
 
     /// Writes one line (a `\n` is appended) and flushes it.
     ///
-    /// NOTE: the line and its `\n` go out in one write. Written separately, a
-    /// line longer than the write buffer left the lone `\n` waiting on Nagle's
-    /// algorithm for the peer's delayed ACK (about 40 ms per large reply).
+    /// NOTE: the `\n` never goes out alone: it is appended to the line, whose last write
+    /// always carries more than it. Written separately, a line longer than the write buffer
+    /// left the lone `\n` waiting on Nagle's algorithm for the peer's delayed ACK (about
+    /// 40 ms per large reply).
     ///
     /// A line longer than [`WRITE_CHUNK`] goes out a chunk at a time, and the task yields to
     /// the runtime's other tasks between chunks: over loopback a write runs the receiver's
@@ -168,13 +169,15 @@ impl Connection {
     /// runtime thread from other connections' light steps for milliseconds.
     pub async fn write_line(&mut self, mut line: Vec<u8>) -> io::Result<()> {
         line.push(b'\n');
-        let mut chunks = line.chunks(WRITE_CHUNK).peekable();
-        while let Some(chunk) = chunks.next() {
+        let mut rest = &line[..];
+        // `> WRITE_CHUNK + 1`: what is left for the last write is at least two bytes.
+        while rest.len() > WRITE_CHUNK + 1 {
+            let (chunk, tail) = rest.split_at(WRITE_CHUNK);
             self.stream.write_all(chunk).await?;
-            if chunks.peek().is_some() {
-                tokio::task::yield_now().await;
-            }
+            rest = tail;
+            tokio::task::yield_now().await;
         }
+        self.stream.write_all(rest).await?;
         self.stream.flush().await
     }
 

@@ -80,7 +80,7 @@ class OctopusArmRayVecEnv(VectorEnvVecEnv):
         vector_env = OctopusArmRayVectorEnv(
             num_envs, scene, finite_bounds=finite_bounds, autoreset_mode="same_step", **kwargs
         )
-        self._init_vec_env(vector_env, None)
+        super().__init__(vector_env)
 
     def step_wait(self):  # type: ignore[no-untyped-def]
         actions = self._take_actions()
