@@ -9,7 +9,8 @@ times, interleaved (round 1 of every cell, then round 2, ...), so that a change 
 machine's load hits every cell alike; each cell reports its best and median round:
 
 * ``single``: :meth:`Client.step` on one connection (fixed random actions, a reset whenever an
-  episode ends, resets not counted);
+  episode ends, resets not counted), with the client's default spin-wait for replies and
+  with ``spin=0`` (it sleeps in ``recv`` for every reply);
 * ``vector N``: :class:`~octopus_arm.vector.OctopusArmVectorEnv` ``.step`` over a batch of N
   (env-steps/s = N x steps/s);
 * ``rust N``: ``bench_batch`` (if built) on the same server binary, the server's own ceiling;
@@ -59,8 +60,8 @@ def loadavg() -> str:
         return "?"
 
 
-def single_cell(host: str, port: int, scene: str, encoding: str) -> Tuple[Callable[[float], float], Callable[[], None]]:
-    c = Client(host, port, timeout=120)
+def single_cell(host: str, port: int, scene: str, encoding: str, spin: Optional[float] = None) -> Tuple[Callable[[float], float], Callable[[], None]]:
+    c = Client(host, port, timeout=120, spin=spin)
     c.hello()
     spec = c.make(scene, encoding=encoding)
     n = spec["action_space"]["shape"][0]
@@ -183,6 +184,7 @@ def main() -> int:
         cells: Dict[Tuple[str, int, str], Tuple[Callable[[float], float], Callable[[], None]]] = {}
         for enc in encodings:
             cells[("single", 1, enc)] = single_cell(srv.host, srv.port, args.scene, enc)
+            cells[("single-nospin", 1, enc)] = single_cell(srv.host, srv.port, args.scene, enc, spin=0.0)
             for n in counts:
                 cells[("vector", n, enc)] = vector_cell(srv.host, srv.port, args.scene, n, enc)
         rates: Dict[Tuple[str, int, str], List[float]] = {k: [] for k in cells}
@@ -210,6 +212,8 @@ def main() -> int:
 
     print("| one connection, steps/s | " + " | ".join(cell(("single", 1, e)) for e in encodings) + " |" +
           (" |" if any(rust.values()) else ""))
+    print("| one connection, `spin=0`, steps/s | " + " | ".join(cell(("single-nospin", 1, e)) for e in encodings)
+          + " |" + (" |" if any(rust.values()) else ""))
     for n in counts:
         rr = " / ".join(f"{rust[e][n]:.0f}" if n in rust.get(e, {}) else "-" for e in encodings)
         print(f"| vector env N = {n}, env-steps/s | " + " | ".join(cell(("vector", n, e)) for e in encodings) + " |" +

@@ -33,6 +33,8 @@ import binascii
 import json
 import math
 import operator
+import os
+import select
 import socket
 import sys
 import threading
@@ -236,6 +238,32 @@ _TCP_QUICKACK: Optional[int] = getattr(socket, "TCP_QUICKACK", None)
 # Replies longer than this make the next read use TCP_QUICKACK (``quickack=None``).
 _QUICKACK_THRESHOLD = 4096
 
+#: How long :class:`Client` busy-waits for a reply by default before it sleeps, in seconds
+#: (``spin``); the environment variable ``OCTOPUS_CLIENT_SPIN_US`` (microseconds) changes
+#: it for every client of the process, ``0`` turns it off.
+DEFAULT_SPIN = 150e-6
+
+
+def _default_spin() -> float:
+    value = os.environ.get("OCTOPUS_CLIENT_SPIN_US")
+    if value is None or value.strip() == "":
+        return DEFAULT_SPIN
+    try:
+        micros = float(value)
+    except ValueError:
+        raise ValueError(
+            f"OCTOPUS_CLIENT_SPIN_US must be a number of microseconds, got {value!r}"
+        ) from None
+    if not math.isfinite(micros) or micros < 0:
+        raise ValueError(f"OCTOPUS_CLIENT_SPIN_US must be >= 0, got {value!r}")
+    return micros / 1e6
+
+
+# Spinning needs a readiness check that never blocks whatever the socket's timeout
+# (``poll`` with a zero timeout); where there is none the client always sleeps.
+_HAS_POLL = hasattr(select, "poll")
+_sched_yield = getattr(os, "sched_yield", lambda: None)
+
 
 def _as_list(action: Action) -> list:
     """Return ``action`` as a list without copying when it already is one."""
@@ -271,6 +299,17 @@ class Client:
             which happens for large replies.  ``None`` (default): only after a
             reply longer than 4 KiB, i.e. while replies are large; ``True``:
             always; ``False``: never.  Ignored where unsupported.
+        spin: Seconds to busy-wait for a reply before sleeping in ``recv``
+            (default :data:`DEFAULT_SPIN`, 150 µs, or ``$OCTOPUS_CLIENT_SPIN_US``;
+            ``0`` never spins).  A client that sleeps while the server steps has its
+            CPU woken up for every reply, which on virtual machines costs more than a
+            small environment's whole step (measured: a ``food`` step on one
+            connection 25 % faster with the spin, BENCHMARKS.md "Python client").
+            The spin is bounded and adaptive, like OpenMP's spin-then-sleep wait: it
+            yields the CPU to anything else runnable (``sched_yield``) between checks,
+            and it is used only while replies come back within ``spin`` of their
+            request, so slow requests (big batches, a loaded machine) cost no spinning
+            after the first.  Ignored where ``select.poll`` is missing.
 
     Raises:
         ClientConnectionError: The connection could not be opened.
@@ -286,7 +325,17 @@ class Client:
         connect: bool = True,
         max_line_bytes: Optional[int] = None,
         quickack: Optional[bool] = None,
+        spin: Optional[float] = None,
     ) -> None:
+        if spin is None:
+            spin = _default_spin()
+        elif not (isinstance(spin, (int, float)) and math.isfinite(spin) and spin >= 0):
+            raise ValueError(f"spin must be a number of seconds >= 0, got {spin!r}")
+        #: Seconds to busy-wait for a reply before sleeping (see ``spin``).
+        self.spin = float(spin) if _HAS_POLL else 0.0
+        # Whether the last reply came within `spin` of its request (see `_exchange`).
+        self._spin_hot = True
+        self._poll: Any = None
         self.host = host
         self.port = port
         self.timeout = timeout
@@ -354,6 +403,10 @@ class Client:
         sock.settimeout(self.timeout)
         self._sock = sock
         self._rfile = sock.makefile("rb", buffering=65536)
+        if _HAS_POLL:
+            self._poll = select.poll()
+            self._poll.register(sock, select.POLLIN)
+        self._spin_hot = True
         return self
 
     @property
@@ -372,6 +425,7 @@ class Client:
         sock, rfile = self._sock, self._rfile
         self._sock = None
         self._rfile = None
+        self._poll = None
         if rfile is not None:
             try:
                 rfile.close()
@@ -391,6 +445,11 @@ class Client:
             raise ClientConnectionError("the client is not connected")
         try:
             sock.sendall(line)
+            spin = self.spin
+            if spin:
+                sent = time.perf_counter()
+                if self._spin_hot:
+                    self._spin_wait(sent + spin)
             if self._quickack:
                 try:
                     sock.setsockopt(socket.IPPROTO_TCP, _TCP_QUICKACK, 1)
@@ -400,6 +459,8 @@ class Client:
             raw = self._rfile.readline() if limit is None else self._rfile.readline(limit + 1)
             if self._quickack_mode is None:
                 self._quickack = len(raw) > _QUICKACK_THRESHOLD
+            if spin:
+                self._spin_hot = time.perf_counter() - sent <= spin
         except socket.timeout as exc:
             self._abort()
             raise ClientTimeoutError(
@@ -420,6 +481,19 @@ class Client:
                 f"connection closed by {self.host}:{self.port} in the middle of a reply"
             )
         return raw
+
+    def _spin_wait(self, deadline: float) -> None:
+        """Busy-wait until the socket has data to read or ``deadline`` (``perf_counter``)
+        has passed, yielding the CPU between checks.
+
+        NOTE: only the kernel's buffer is checked, not the reader's: the reader is empty
+        here because requests and replies alternate one at a time."""
+        poll = self._poll.poll
+        clock = time.perf_counter
+        while not poll(0):
+            if clock() >= deadline:
+                return
+            _sched_yield()
 
     def _decode_reply(self, raw: bytes) -> Dict[str, Any]:
         try:

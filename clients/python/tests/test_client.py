@@ -449,3 +449,96 @@ def test_quickack_is_set_before_reads_after_large_replies(mode, expected):
         c._sock = real
         c.close()
     assert seen == expected
+
+
+# --------------------------------------------------------------------------- spin-wait
+
+
+def _slow(seconds: float, reply):
+    def slow_reply(req: dict) -> bytes:
+        time.sleep(seconds)
+        return reply(req)
+
+    return slow_reply
+
+
+def _spy_spins(c: Client) -> list:
+    """Records, per request, whether the client busy-waited for its reply."""
+    spins: list = []
+    real_exchange, real_wait = c._exchange, c._spin_wait
+
+    def exchange(line):
+        spins.append(False)
+        return real_exchange(line)
+
+    def spin_wait(deadline):
+        spins[-1] = True
+        return real_wait(deadline)
+
+    c._exchange = exchange  # type: ignore[method-assign]
+    c._spin_wait = spin_wait  # type: ignore[method-assign]
+    return spins
+
+
+@pytest.mark.skipif(not hasattr(__import__("select"), "poll"), reason="needs select.poll")
+def test_the_client_spins_only_while_replies_come_within_the_spin():
+    spin = 0.05
+    script = [echo_ok(), _slow(0.3, echo_ok()), echo_ok(), echo_ok(), echo_ok()]
+    with FakeServer(canned(*script)) as srv:
+        c = Client(srv.host, srv.port, timeout=10, spin=spin)
+        spins = _spy_spins(c)
+        hot_after, elapsed = [], []
+        for _ in script:
+            t0 = time.perf_counter()
+            c.request("observe")
+            elapsed.append(time.perf_counter() - t0)
+            hot_after.append(c._spin_hot)
+        c.close()  # the closing handshake is one more exchange
+    assert len(spins) == len(script) + 1
+    # The first request spins; the one after the slow reply (0.3 s > 50 ms) does not.
+    assert spins[0] is True
+    assert hot_after[1] is False
+    assert spins[2] is False
+    # Each request spins exactly when the reply before it came within the spin (on a loaded
+    # machine a "fast" reply may take longer, so the rule is checked, not a fixed pattern).
+    for k in range(1, len(script)):
+        assert spins[k] is hot_after[k - 1], (k, spins, hot_after)
+        if elapsed[k - 1] <= spin:
+            assert hot_after[k - 1] is True, (k, elapsed)
+
+
+def test_a_reply_split_across_the_spin_arrives_whole():
+    def halves(conn, reader):
+        line = reader.readline()
+        req = json.loads(line)
+        reply = dumps({"id": req["id"], "type": req["type"], "data": {"observation": [0.25] * 500}})
+        conn.sendall(reply[:100])
+        time.sleep(0.2)  # longer than the spin: the rest comes after the client sleeps
+        conn.sendall(reply[100:])
+        while reader.readline() is not None:
+            pass
+
+    with FakeServer(halves) as srv:
+        c = Client(srv.host, srv.port, timeout=10, spin=0.05)
+        assert c.observe() == [0.25] * 500
+        c._abort()
+
+
+def test_spin_zero_never_spins_and_bad_spins_are_refused(monkeypatch):
+    with FakeServer(canned(echo_ok(), echo_ok())) as srv:
+        c = Client(srv.host, srv.port, timeout=5, spin=0)
+        spins = _spy_spins(c)
+        c.request("observe")
+        c.request("observe")
+        c.close()
+    assert spins == [False, False, False]  # the two requests and the closing handshake
+    for bad in (-1e-6, float("nan"), float("inf"), "1"):
+        with pytest.raises(ValueError, match="spin"):
+            Client(connect=False, spin=bad)  # type: ignore[arg-type]
+    monkeypatch.setenv("OCTOPUS_CLIENT_SPIN_US", "25")
+    assert Client(connect=False).spin in (pytest.approx(25e-6), 0.0)  # 0 without select.poll
+    monkeypatch.setenv("OCTOPUS_CLIENT_SPIN_US", "0")
+    assert Client(connect=False).spin == 0.0
+    monkeypatch.setenv("OCTOPUS_CLIENT_SPIN_US", "fast")
+    with pytest.raises(ValueError, match="OCTOPUS_CLIENT_SPIN_US"):
+        Client(connect=False)
