@@ -319,6 +319,14 @@ impl Reply {
         })
     }
 
+    /// The error code of an error reply; `None` for a success.
+    pub fn error_code(&self) -> Option<ErrorCode> {
+        match self {
+            Reply::Ok(_) => None,
+            Reply::Err(e) => Some(e.error.code),
+        }
+    }
+
     /// Whether serializing the reply is work worth taking off the connection's task: the
     /// replies of batches of more than a few environments, and any reply with more than
     /// [`Reply::LARGE_VALUES`] numbers or names. A `make` of a 1,000-compartment arm answers

@@ -133,6 +133,15 @@ pub const UNSOLICITED_WRITE_TIMEOUT: Duration = Duration::from_secs(1);
 /// client sent if it takes no longer than this, and otherwise cancels it and frees the slot.
 pub const HALF_CLOSE_GRACE: Duration = Duration::from_millis(500);
 
+/// How long the reply to a request refused for its cost (`over_budget`: a `make` whose
+/// estimate does not fit the memory or compute budget) is held back. A client that retries
+/// such a request in a loop, or halves it until it fits, would otherwise make the server
+/// estimate and refuse as fast as it can ask (measured: 86,000 refused `make`s of
+/// `arm-1000` batches in 8 s from 8 clients, each scheduled on the simulation workers); held
+/// back, each connection can be refused at most 50 times a second, and an honest client
+/// loses 20 ms on a request that did not fit anyway.
+pub const REFUSAL_DELAY: Duration = Duration::from_millis(20);
+
 /// Environment variable that `octopus serve` reads the access token from when
 /// `--token` is not given.
 pub const TOKEN_ENV: &str = "OCTOPUS_TOKEN";

@@ -14,7 +14,7 @@ use crate::evaluate::{AgentRun, EvaluationMode};
 use crate::exec::Units;
 use crate::limits::{
     Config, HALF_CLOSE_GRACE, MAX_LINE_BYTES, PARSE_INLINE_MAX_BYTES, PREAUTH_MAX_LINE_BYTES,
-    UNSOLICITED_WRITE_TIMEOUT,
+    REFUSAL_DELAY, UNSOLICITED_WRITE_TIMEOUT,
 };
 use crate::listen::{accept, AcceptErrors, Shared};
 use crate::preauth::{PreAuthPool, Ticket};
@@ -441,6 +441,10 @@ impl Handler {
                     }
                 }
             };
+            if reply.error_code() == Some(ErrorCode::OverBudget) {
+                // See REFUSAL_DELAY: retry loops must not get refusals at full speed.
+                time::sleep(REFUSAL_DELAY).await;
+            }
             self.write_reply(reply).await?;
             if let Some(agent) = &mut self.eval {
                 agent.reply_written();

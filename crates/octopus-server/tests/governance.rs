@@ -4,12 +4,13 @@
 //! ones, unauthenticated clients cannot hold the server, and shutdown is bounded.
 //!
 //! Every wait is on an event (a reply, a closed socket, a count reaching a value) with a
-//! generous deadline; nothing asserts how long something took.
+//! generous deadline; nothing asserts how long something took, except lower bounds (which
+//! load can only lengthen).
 
 mod common;
 
 use common::{err_code, ok_data, Client, TestServer};
-use octopus_server::limits::{AccessToken, MAX_INDIVISIBLE_SECONDS};
+use octopus_server::limits::{AccessToken, MAX_INDIVISIBLE_SECONDS, REFUSAL_DELAY};
 use octopus_server::Config;
 use octopus_sim::scene::IntegratorKind;
 use octopus_sim::{ArmGenerator, EnvCost, SceneCatalogue};
@@ -71,6 +72,36 @@ async fn makes_over_the_memory_budgets_are_refused_with_the_estimate() {
         .request(json!({"id": 3, "type": "reset", "data": {"seed": 1}}))
         .await;
     ok_data(&reply, "reset");
+    server.shutdown().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn refusals_for_cost_are_held_back_so_a_retry_loop_runs_slowly() {
+    let config = Config {
+        max_session_memory: 64 << 20,
+        ..Config::default()
+    };
+    let server = TestServer::start(config).await;
+    let mut c = server.connect().await;
+    let tries = 5;
+    let started = std::time::Instant::now();
+    for id in 0..tries {
+        let reply = c
+            .request(json!({"id": id, "type": "make", "data": {"scene": "arm-400", "count": 200}}))
+            .await;
+        err_code(&reply, "over_budget");
+    }
+    // A lower bound, which a loaded machine can only lengthen: every refusal waited.
+    let elapsed = started.elapsed();
+    assert!(
+        elapsed >= REFUSAL_DELAY * tries,
+        "{tries} refusals in {elapsed:?}, each should be held back {REFUSAL_DELAY:?}"
+    );
+    // The connection serves the next request that fits.
+    let reply = c
+        .request(json!({"id": 9, "type": "make", "data": {"scene": "arm-400", "count": 4}}))
+        .await;
+    ok_data(&reply, "make");
     server.shutdown().await;
 }
 
