@@ -303,8 +303,8 @@ class Client:
             (default :data:`DEFAULT_SPIN`, 150 µs, or ``$OCTOPUS_CLIENT_SPIN_US``;
             ``0`` never spins).  A client that sleeps while the server steps has its
             CPU woken up for every reply, which on virtual machines costs more than a
-            small environment's whole step (measured: a ``food`` step on one
-            connection 25 % faster with the spin, BENCHMARKS.md "Python client").
+            small environment's whole step (measured: one ``food`` connection about
+            1.3x faster with the spin, BENCHMARKS.md "Python client").
             The spin is bounded and adaptive, like OpenMP's spin-then-sleep wait: it
             yields the CPU to anything else runnable (``sched_yield``) between checks,
             and it is used only while replies come back within ``spin`` of their
@@ -329,7 +329,11 @@ class Client:
     ) -> None:
         if spin is None:
             spin = _default_spin()
-        elif not (isinstance(spin, (int, float)) and math.isfinite(spin) and spin >= 0):
+        elif (
+            isinstance(spin, bool)
+            or not isinstance(spin, (int, float))
+            or not (math.isfinite(spin) and spin >= 0)
+        ):
             raise ValueError(f"spin must be a number of seconds >= 0, got {spin!r}")
         #: Seconds to busy-wait for a reply before sleeping (see ``spin``).
         self.spin = float(spin) if _HAS_POLL else 0.0
@@ -448,13 +452,13 @@ class Client:
             spin = self.spin
             if spin:
                 sent = time.perf_counter()
-                if self._spin_hot:
-                    self._spin_wait(sent + spin)
             if self._quickack:
                 try:
                     sock.setsockopt(socket.IPPROTO_TCP, _TCP_QUICKACK, 1)
                 except OSError:  # pragma: no cover - not supported here after all
                     self._quickack = self._quickack_mode = False
+            if spin and self._spin_hot:
+                self._spin_wait(sent + spin)
             limit = self.max_line_bytes
             raw = self._rfile.readline() if limit is None else self._rfile.readline(limit + 1)
             if self._quickack_mode is None:

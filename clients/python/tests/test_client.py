@@ -532,7 +532,7 @@ def test_spin_zero_never_spins_and_bad_spins_are_refused(monkeypatch):
         c.request("observe")
         c.close()
     assert spins == [False, False, False]  # the two requests and the closing handshake
-    for bad in (-1e-6, float("nan"), float("inf"), "1"):
+    for bad in (-1e-6, float("nan"), float("inf"), "1", True):
         with pytest.raises(ValueError, match="spin"):
             Client(connect=False, spin=bad)  # type: ignore[arg-type]
     monkeypatch.setenv("OCTOPUS_CLIENT_SPIN_US", "25")
