@@ -380,12 +380,27 @@ async def honest_phase(srv: Server, clients: int, duration: float, episodes: Lis
 
 
 async def run_hostile(binary: str, honest: int, hostile: int, duration: float, max_memory_mib: int, max_ratio: float) -> bool:
-    import multiprocessing
+    """The hostile mix; its recordings (about 0.9 GB a run, the `recorder` kind's share of the
+    disk quota included) are deleted afterwards unless ``LOAD_KEEP_RECORDINGS=1``."""
+    import shutil
     import tempfile
+
+    record_dir = tempfile.mkdtemp(prefix="octopus-hostile-")
+    try:
+        return await _run_hostile(record_dir, binary, honest, hostile, duration, max_memory_mib, max_ratio)
+    finally:
+        if os.environ.get("LOAD_KEEP_RECORDINGS"):
+            print(f"  recordings kept in {record_dir}")
+        else:
+            shutil.rmtree(record_dir, ignore_errors=True)
+
+
+async def _run_hostile(record_dir: str, binary: str, honest: int, hostile: int, duration: float, max_memory_mib: int,
+                       max_ratio: float) -> bool:
+    import multiprocessing
 
     import hostile as hostile_clients  # scripts/hostile.py, beside this script
 
-    record_dir = tempfile.mkdtemp(prefix="octopus-hostile-")
     srv = Server(
         binary, "--max-memory", f"{max_memory_mib}MiB", "--record-dir", record_dir,
         "--write-timeout", "5", "--max-connections", str(honest + hostile + 16),
