@@ -45,11 +45,11 @@ impl Action {
         let mut action = Vec::with_capacity(rules.len);
         match data {
             ActionData::Array(values) => {
-                check_action(values, rules.len, rules.clamp, "action", &mut action)?
+                check_action(values, rules.len, rules.clamp, Label::Action, &mut action)?
             }
             ActionData::Base64(text) => {
                 let values = unpack(rules.encoding, text, None, rules.len)?;
-                check_numbers(&values, rules.clamp, "action", &mut action)?;
+                check_numbers(&values, rules.clamp, Label::Action, &mut action)?;
             }
         }
         Ok(Action(action))
@@ -79,7 +79,7 @@ impl BatchAction {
             BatchActions::Base64(text) => {
                 let values = unpack(rules.encoding, text, Some(envs), expected)?;
                 for (i, action) in values.chunks(expected.max(1)).enumerate() {
-                    check_numbers(action, clamp, &format!("actions[{i}]"), &mut flat)?;
+                    check_numbers(action, clamp, Label::Env(i), &mut flat)?;
                 }
             }
             BatchActions::Arrays(actions) => {
@@ -90,14 +90,14 @@ impl BatchAction {
                     )));
                 }
                 for (i, action) in actions.iter().enumerate() {
-                    let label = format!("actions[{i}]");
+                    let label = Label::Env(i);
                     let Value::Array(values) = action else {
                         return Err(ProtoError::bad_action(format!(
                             "{label} is {}, expected an array of {expected} numbers in [0, 1]",
                             json_kind(action)
                         )));
                     };
-                    check_action(values, expected, clamp, &label, &mut flat)?;
+                    check_action(values, expected, clamp, label, &mut flat)?;
                 }
             }
         }
@@ -116,7 +116,7 @@ fn check_action(
     values: &[Value],
     expected: usize,
     clamp: Clamp,
-    label: &str,
+    label: Label,
     out: &mut Vec<f64>,
 ) -> Result<(), ProtoError> {
     if values.len() != expected {
@@ -162,23 +162,23 @@ fn unpack(
 fn check_numbers(
     values: &[f64],
     clamp: Clamp,
-    label: &str,
+    label: Label,
     out: &mut Vec<f64>,
 ) -> Result<(), ProtoError> {
     for (i, &x) in values.iter().enumerate() {
         // Rust prints NaN and the infinities as "NaN", "inf" and "-inf".
-        out.push(check_number(x, i, clamp, label, &x.to_string())?);
+        out.push(check_number(x, i, clamp, label, Shown::Value)?);
     }
     Ok(())
 }
 
 /// One action value, checked (and clamped).
-fn check_value(v: &Value, i: usize, clamp: Clamp, label: &str) -> Result<f64, ProtoError> {
+fn check_value(v: &Value, i: usize, clamp: Clamp, label: Label) -> Result<f64, ProtoError> {
     // serde_json only produces finite numbers, so `as_f64` on a
     // number is always finite; null is how a non-finite value
     // would arrive.
     match v.as_f64() {
-        Some(x) => check_number(x, i, clamp, label, "null"),
+        Some(x) => check_number(x, i, clamp, label, Shown::Null),
         None => Err(ProtoError::bad_action(format!(
             "{label}[{i}] is {}, expected a finite number in [0, 1]",
             if v.is_null() { "null" } else { json_kind(v) }
@@ -186,16 +186,49 @@ fn check_value(v: &Value, i: usize, clamp: Clamp, label: &str) -> Result<f64, Pr
     }
 }
 
-/// One number, checked (and clamped); `shown` names it when it is not
-/// finite ("null" in JSON; "NaN", "inf", "-inf" when unpacked).
+/// Which action a message is about: a single environment's, or environment `i`'s of a
+/// batch. Formatted only when a message is written: a batch's actions are checked value by
+/// value, hundreds of thousands of them, on the reactor thread.
+#[derive(Debug, Clone, Copy)]
+enum Label {
+    Action,
+    Env(usize),
+}
+
+impl std::fmt::Display for Label {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Label::Action => f.write_str("action"),
+            Label::Env(i) => write!(f, "actions[{i}]"),
+        }
+    }
+}
+
+/// How a value that is not finite is named in a message: `null` is how JSON carries one;
+/// an unpacked value is printed (Rust prints "NaN", "inf" and "-inf").
+#[derive(Debug, Clone, Copy)]
+enum Shown {
+    Null,
+    Value,
+}
+
+/// One number, checked (and clamped).
+///
+/// NOTE: nothing here is formatted unless the value is refused. Printing every value in
+/// advance, in case it was not finite, cost a 64-environment `arm-1000` batch about 20 ms of
+/// float formatting per step on the reactor thread, where honest clients' light steps wait.
 fn check_number(
     x: f64,
     i: usize,
     clamp: Clamp,
-    label: &str,
-    shown: &str,
+    label: Label,
+    shown: Shown,
 ) -> Result<f64, ProtoError> {
     if !x.is_finite() {
+        let shown = match shown {
+            Shown::Null => "null".to_owned(),
+            Shown::Value => x.to_string(),
+        };
         return Err(ProtoError::bad_action(format!(
             "{label}[{i}] is {shown}, expected a finite number in [0, 1]"
         )));
@@ -272,8 +305,8 @@ mod tests {
             let values = unpack(e, &pack(e, v), envs, per)?;
             let mut out = Vec::new();
             for (i, a) in values.chunks(per).enumerate() {
-                let label = envs.map_or("action".to_string(), |_| format!("actions[{i}]"));
-                check_numbers(a, Clamp::Off, &label, &mut out)?;
+                let label = envs.map_or(Label::Action, |_| Label::Env(i));
+                check_numbers(a, Clamp::Off, label, &mut out)?;
             }
             Ok::<_, ProtoError>(out)
         };
