@@ -75,6 +75,16 @@ where
     }
 }
 
+/// Above this many action values (a batch step's input) or observation values (its reply),
+/// checking the actions, or gathering and encoding the observations, runs on the executor,
+/// charged to the session, instead of on the connection's task. A 64-environment
+/// `arm-1000` batch decodes and checks 192,000 action values and packs 512,000 observation
+/// values (4 MB) per step: milliseconds each, which on the reactor thread every other
+/// connection it serves would wait for. Below it (the Python vector env's batches of
+/// `food`: a few thousand values, tens of microseconds) a hand-off to a worker would cost
+/// more than the work.
+pub const OFF_REACTOR_VALUES: usize = 16 * 1024;
+
 /// The CPU time a session's work has used, in nanoseconds: its place in the queue.
 #[derive(Debug, Default)]
 pub struct SessionClock {

@@ -237,6 +237,13 @@ impl SimHandle {
         self.failed.load(Ordering::SeqCst)
     }
 
+    /// Marks the session lost: work that held it (taken out with [`SimHandle::take`]) failed
+    /// and dropped it, so the connection closes after this request instead of answering
+    /// every later one with `internal`.
+    pub fn mark_failed(&self) {
+        self.failed.store(true, Ordering::SeqCst);
+    }
+
     /// The longest request line the session accepts now.
     pub fn line_limit(&self) -> usize {
         self.session

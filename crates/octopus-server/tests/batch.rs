@@ -242,17 +242,48 @@ async fn disabled_autoreset_refuses_finished_envs() {
 /// steps: the observations stay and the next good step is everyone's first.
 #[tokio::test]
 async fn bad_requests_leave_every_env_unstepped() {
+    bad_requests_leave_every_env_unstepped_in("food", 3).await;
+}
+
+/// A batch with more action values than `OFF_REACTOR_VALUES` is checked on the executor
+/// rather than on the connection's task: the same refusals, the same messages, and the
+/// session (taken out for the check) comes back whole after each.
+#[tokio::test]
+async fn bad_requests_to_a_batch_checked_off_the_reactor_leave_every_env_unstepped() {
+    bad_requests_leave_every_env_unstepped_in("arm-1000", 6).await;
+}
+
+async fn bad_requests_leave_every_env_unstepped_in(scene: &str, count: usize) {
     let server = TestServer::default().await;
     let mut c = server.connect().await;
-    let made = make_batch(&mut c, json!({"scene": "food", "count": 3})).await;
+    let made = make_batch(&mut c, json!({"scene": scene, "count": count})).await;
     let n = action_len(&made["spec"]);
+    let values = count * n;
+    let observations = count
+        * made["spec"]["observation_space"]["shape"][0]
+            .as_u64()
+            .unwrap() as usize;
+    assert_eq!(
+        values > octopus_server::exec::OFF_REACTOR_VALUES,
+        scene != "food",
+        "{scene}: {values} action values"
+    );
+    assert_eq!(
+        observations > octopus_server::exec::OFF_REACTOR_VALUES,
+        scene != "food",
+        "{scene}: {observations} observation values"
+    );
     ok_data(
         &c.request(json!({"type": "reset", "data": {"seed": 1}}))
             .await,
         "reset",
     );
     let before = c.request(json!({"type": "observe"})).await;
-    let good = || vec![action(n, 0, 0), action(n, 1, 0), action(n, 2, 0)];
+    let good = || {
+        (0..count as u64)
+            .map(|e| action(n, e, 0))
+            .collect::<Vec<_>>()
+    };
 
     let mut short = good();
     short[2] = Value::from(vec![0.5; n - 1]);
@@ -266,7 +297,7 @@ async fn bad_requests_leave_every_env_unstepped() {
         (
             Value::from(good()[..2].to_vec()),
             "bad_action",
-            "actions has 2 entries, expected 3".to_string(),
+            format!("actions has 2 entries, expected {count}"),
         ),
         (
             json!(short),
@@ -333,18 +364,21 @@ async fn bad_requests_leave_every_env_unstepped() {
             json!({})
         };
         let r = c.request(json!({"type": cmd, "data": data})).await;
-        assert!(err_code(&r, "bad_request").contains("batch of 3"), "{cmd}");
+        assert!(
+            err_code(&r, "bad_request").contains(&format!("batch of {count}")),
+            "{cmd}"
+        );
     }
     let r = c
         .request(json!({"type": "reset", "data": {"seeds": [1, 2]}}))
         .await;
-    assert!(err_code(&r, "bad_request").contains("seeds has 2 entries, expected 3"));
+    assert!(err_code(&r, "bad_request").contains(&format!("seeds has 2 entries, expected {count}")));
     let r = c
         .request(json!({"type": "reset", "data": {"seed": u64::MAX - 1}}))
         .await;
-    assert!(err_code(&r, "bad_request").contains("too large for a batch of 3"));
+    assert!(err_code(&r, "bad_request").contains(&format!("too large for a batch of {count}")));
     let r = c
-        .request(json!({"type": "reset", "data": {"seeds": [1, 2, 3], "options": {"food_positions": [[0, 0]]}}}))
+        .request(json!({"type": "reset", "data": {"seeds": (1..=count).collect::<Vec<_>>(), "options": {"food_positions": [[0, 0]]}}}))
         .await;
     err_code(&r, "bad_request");
 
@@ -353,7 +387,7 @@ async fn bad_requests_leave_every_env_unstepped() {
         .request(json!({"type": "step", "data": {"actions": good()}}))
         .await;
     let infos = &ok_data(&r, "step")["infos"];
-    for i in 0..3 {
+    for i in 0..count {
         assert_eq!(infos[i]["elapsed_steps"], 1, "env {i}");
     }
     server.shutdown().await;

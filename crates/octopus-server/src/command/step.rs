@@ -13,7 +13,7 @@
 use super::{Apply, Context};
 use crate::action::{Action, ActionRules, BatchAction, Clamp};
 use crate::batch::{Batch, StepFailure};
-use crate::exec::{CpuBudget, SLICE};
+use crate::exec::{CpuBudget, Units, OFF_REACTOR_VALUES, SLICE};
 use crate::session::{Mode, Session, SessionWork};
 use octopus_protocol::{BatchStepRequest, ReplyBody, StepReply, StepRequest};
 use octopus_protocol::{ErrorCode, ProtoError};
@@ -47,7 +47,7 @@ impl SessionWork for SingleStep {
     type Output = ReplyBody;
 
     fn units(&self, session: &Session) -> crate::exec::Units {
-        crate::exec::Units::of_request(session.unit_ns, session.step_ns)
+        Units::of_request(session.unit_ns, session.step_ns)
     }
 
     fn slice(
@@ -155,7 +155,21 @@ impl Apply for BatchStepRequest {
     /// steps.
     async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
         let mut session = ctx.sim.take()?;
-        let checked = check_batch_step(&self, &mut session);
+        let (values_in, values_out) = batch_values(&session);
+        let (mut session, checked) = if values_in > OFF_REACTOR_VALUES {
+            // If this future is dropped (the client left), the session goes with the closure,
+            // as with the parts below.
+            ctx.sim
+                .compute(Units::Long, move || {
+                    let checked = check_batch_step(&self, &mut session);
+                    (session, checked)
+                })
+                .await
+                .inspect_err(|_| ctx.sim.mark_failed())?
+        } else {
+            let checked = check_batch_step(&self, &mut session);
+            (session, checked)
+        };
         let (flat, mut batch) = match checked {
             // The batch leaves the session while its parts run; nothing sees the session
             // until it is restored below, with the batch back in it.
@@ -176,16 +190,27 @@ impl Apply for BatchStepRequest {
         let per_call = integrator_steps_per_call(session.unit_ns);
         let parts =
             batch.split_for_step(flat.values(), ctx.sim.executor().slots(), &budget, per_call);
-        let units = crate::exec::Units::of_request(session.unit_ns, session.step_ns);
+        let units = Units::of_request(session.unit_ns, session.step_ns);
         // If this future is dropped (the client left), the parts are cancelled and the
         // session, taken out above, goes with them.
-        let outputs = ctx.sim.run_parts(parts, units).await;
-        let result = match outputs {
-            Ok(outputs) => batch.join_step(outputs),
+        let outputs = match ctx.sim.run_parts(parts, units).await {
+            Ok(outputs) => outputs,
             Err(e) => {
                 ctx.sim.restore(session);
                 return Err(e);
             }
+        };
+        let (mut batch, result) = if values_out > OFF_REACTOR_VALUES {
+            ctx.sim
+                .compute(Units::Long, move || {
+                    let result = batch.join_step(outputs);
+                    (batch, result)
+                })
+                .await
+                .inspect_err(|_| ctx.sim.mark_failed())?
+        } else {
+            let result = batch.join_step(outputs);
+            (batch, result)
         };
         let reply = match result {
             Ok(reply) => Ok(ReplyBody::BatchStep(reply)),
@@ -202,6 +227,20 @@ impl Apply for BatchStepRequest {
         session.mode = Mode::Batch(batch);
         ctx.sim.restore(session);
         reply
+    }
+}
+
+/// How many action values a batch step of this session reads and how many observation
+/// values it answers with (0, 0 when the session holds no batch).
+fn batch_values(session: &Session) -> (usize, usize) {
+    match &session.mode {
+        Mode::Batch(batch) => {
+            let spec = batch.spec();
+            let action: usize = spec.action_space.shape.iter().product();
+            let observation: usize = spec.observation_space.shape.iter().product();
+            (batch.len() * action, batch.len() * observation)
+        }
+        _ => (0, 0),
     }
 }
 
