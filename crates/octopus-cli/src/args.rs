@@ -346,12 +346,14 @@ pub struct ServeArgs {
     pub record_max_files: u64,
 
     /// Most bytes one session may write, so one client cannot use up the
-    /// whole quota [default: an eighth of --record-max-bytes].
+    /// whole quota; less once other sessions have written (a session may have
+    /// this share of what they left) [default: an eighth of --record-max-bytes].
     #[arg(long, value_parser = parse_bytes)]
     pub record_max_session_bytes: Option<u64>,
 
-    /// Most files one session may create [default: an eighth of
-    /// --record-max-files].
+    /// Most files one session may create; less once other sessions have
+    /// created files (a session may have this share of what they left)
+    /// [default: an eighth of --record-max-files].
     #[arg(long, value_parser = at_least_one_u64)]
     pub record_max_session_files: Option<u64>,
 

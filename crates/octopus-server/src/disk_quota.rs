@@ -5,8 +5,11 @@
 //! Clients decide how much is written (every step is a line, every reset or
 //! `START_LOG` a new file), so that is bounded like every other resource: a
 //! server-wide quota of bytes and of files ([`DiskLimits`], `--record-max-bytes`
-//! and `--record-max-files`) and, so that one runaway session cannot use it all
-//! up, a per-session share of each (by default an eighth). The budget counts
+//! and `--record-max-files`) and, so that runaway sessions cannot use it all
+//! up, a per-session share of each (by default an eighth), which shrinks as other
+//! sessions use the quota: a session may have its share of what the others left
+//! (see `share_now`), so any number of greedy sessions leave some of it to the
+//! next. The budget counts
 //! what this server process wrote since it started, whichever directory it
 //! went to; files already in a directory are not counted.
 //!
@@ -46,9 +49,9 @@ pub const DEFAULT_RECORD_MAX_BYTES: u64 = 4 << 30;
 pub const DEFAULT_RECORD_MAX_FILES: u64 = 50_000;
 
 /// A session's default share of each quota is `1 / SESSION_SHARE_DIVISOR`
-/// of it: eight sessions at least are needed to use up the server's budget,
-/// and one runaway session (an episode that never ends, a reset loop) leaves
-/// seven eighths to everyone else.
+/// of it (of what other sessions have left, once they have used some): one
+/// runaway session (an episode that never ends, a reset loop) leaves seven
+/// eighths to everyone else, and eight of them leave more than half.
 pub const SESSION_SHARE_DIVISOR: u64 = 8;
 
 /// Shortest time between two log lines about a reached quota: a client that
@@ -142,17 +145,22 @@ pub enum QuotaExceeded {
     },
     /// The session's share of the bytes.
     #[error(
-        "this session's share of the disk quota, {limit} bytes, is used up \
-         (--record-max-session-bytes)"
+        "this session's share of the disk quota, {limit} bytes now, is used up \
+         (--record-max-session-bytes, less as other sessions use --record-max-bytes)"
     )]
     SessionBytes {
-        /// [`DiskLimits::session_max_bytes`].
+        /// The share when the write was refused: [`DiskLimits::session_max_bytes`], scaled
+        /// down by what other sessions have used.
         limit: u64,
     },
     /// The session's share of the files.
-    #[error("this session's share of the file quota, {limit} files, is used up (--record-max-session-files)")]
+    #[error(
+        "this session's share of the file quota, {limit} files now, is used up \
+         (--record-max-session-files, less as other sessions use --record-max-files)"
+    )]
     SessionFiles {
-        /// [`DiskLimits::session_max_files`].
+        /// The share when the file was refused: [`DiskLimits::session_max_files`], scaled
+        /// down by what other sessions have used.
         limit: u64,
     },
 }
@@ -198,6 +206,20 @@ impl Counters {
             files: self.files.load(Relaxed),
         }
     }
+}
+
+/// A session's share of a quota now: its configured share (`session_max` of `server_max`)
+/// of what the other sessions have left (`server_max - others`), rounded up.
+///
+/// NOTE: a fixed share let eight sessions that reset in a loop use up the server's whole
+/// file quota within 3 s (scripts/hostile.py `recorder`), after which no client could
+/// record at all. Scaled by what the others left, each of k greedy sessions levels off at
+/// `s / (1 + s (k - 1))` of the quota (s = the configured fraction), so k of them never
+/// take it all, and a session alone still gets its whole configured share.
+fn share_now(session_max: u64, server_max: u64, others: u64) -> u64 {
+    let left = u128::from(server_max.saturating_sub(others));
+    let scaled = (u128::from(session_max) * left).div_ceil(u128::from(server_max.max(1)));
+    u64::try_from(scaled).unwrap_or(u64::MAX).min(session_max)
 }
 
 /// Adds `n` to `counter` unless that would pass `max`.
@@ -337,14 +359,26 @@ impl SessionShare {
         n: u64,
         pick: fn(&Counters) -> &AtomicU64,
         limits: (u64, u64),
-        errors: (QuotaExceeded, QuotaExceeded),
+        errors: (fn(u64) -> QuotaExceeded, QuotaExceeded),
     ) -> Result<(), QuotaExceeded> {
         let (session_max, server_max) = limits;
-        if !take(pick(&self.used), n, session_max) {
-            return Err(errors.0);
+        let (mine, server) = (pick(&self.used), pick(&self.quota.shared.used));
+        let server_used = server.load(Relaxed);
+        // The server's quota is named first when both are reached: it is the one that
+        // says nothing more can be written by anyone.
+        if server_used.saturating_add(n) > server_max {
+            return Err(errors.1);
         }
-        if !take(pick(&self.quota.shared.used), n, server_max) {
-            pick(&self.used).fetch_sub(n, Relaxed);
+        let share = share_now(
+            session_max,
+            server_max,
+            server_used.saturating_sub(mine.load(Relaxed)),
+        );
+        if !take(mine, n, share) {
+            return Err(errors.0(share));
+        }
+        if !take(server, n, server_max) {
+            mine.fetch_sub(n, Relaxed);
             return Err(errors.1);
         }
         Ok(())
@@ -358,9 +392,7 @@ impl SessionShare {
             Counters::bytes,
             (l.session_max_bytes, l.max_bytes),
             (
-                QuotaExceeded::SessionBytes {
-                    limit: l.session_max_bytes,
-                },
+                |limit| QuotaExceeded::SessionBytes { limit },
                 QuotaExceeded::ServerBytes { limit: l.max_bytes },
             ),
         )
@@ -373,9 +405,7 @@ impl SessionShare {
             Counters::files,
             (l.session_max_files, l.max_files),
             (
-                QuotaExceeded::SessionFiles {
-                    limit: l.session_max_files,
-                },
+                |limit| QuotaExceeded::SessionFiles { limit },
                 QuotaExceeded::ServerFiles { limit: l.max_files },
             ),
         )
@@ -547,24 +577,78 @@ mod tests {
     fn a_session_share_leaves_the_rest_to_others() {
         let quota = limits(100, 10, 30, 10);
         let (greedy, other) = (quota.session(), quota.session());
+        // Alone, a session gets its whole share.
         assert!(greedy.charge_bytes(30).is_ok());
         assert_eq!(
             greedy.charge_bytes(1),
             Err(QuotaExceeded::SessionBytes { limit: 30 })
         );
-        assert!(other.charge_bytes(30).is_ok());
-        assert_eq!(quota.used().bytes, 60);
-        // Refused by the server after the session said yes: the session's
-        // counter is given back.
-        let third = quota.session();
-        let fourth = quota.session();
-        assert!(third.charge_bytes(30).is_ok());
+        // The next one gets its share of what is left: 30 % of 70, rounded up.
         assert_eq!(
-            fourth.charge_bytes(20),
+            other.charge_bytes(22),
+            Err(QuotaExceeded::SessionBytes { limit: 21 })
+        );
+        assert_eq!(other.used().bytes, 0, "a refused write charges nothing");
+        assert!(other.charge_bytes(21).is_ok());
+        assert_eq!(quota.used().bytes, 51);
+        // What the first may have shrinks as the others use the quota.
+        assert_eq!(
+            greedy.charge_bytes(1),
+            Err(QuotaExceeded::SessionBytes { limit: 24 })
+        );
+        // Over the server's quota, the server's is the limit named, and nothing is
+        // charged to the session.
+        let third = quota.session();
+        assert!(third.charge_bytes(15).is_ok());
+        let fourth = quota.session();
+        assert_eq!(
+            fourth.charge_bytes(40),
             Err(QuotaExceeded::ServerBytes { limit: 100 })
         );
         assert_eq!(fourth.used().bytes, 0);
-        assert!(fourth.charge_bytes(10).is_ok());
+        assert!(fourth.charge_bytes(11).is_ok());
+    }
+
+    #[test]
+    fn greedy_sessions_together_leave_a_newcomer_its_share() {
+        // The default share, an eighth, of 8,000 files.
+        let quota = limits(u64::MAX, 8_000, u64::MAX, 1_000);
+        let greedy: Vec<SessionShare> = (0..8).map(|_| quota.session()).collect();
+        // Round after round, each takes a file while it may (eight clients resetting in
+        // a loop), until none may.
+        while greedy.iter().filter(|g| g.charge_file().is_ok()).count() > 0 {}
+        // Each levels off near s / (1 + 7 s) of the quota, s = 1/8: 8/15 of 1,000 files.
+        let used = quota.used().files;
+        for g in &greedy {
+            let files = g.used().files;
+            assert!((530..=540).contains(&files), "{files}");
+        }
+        assert!(used <= 8 * 540, "{used}");
+        // A newcomer still gets an eighth of what is left.
+        let newcomer = quota.session();
+        let mut got = 0;
+        while newcomer.charge_file().is_ok() {
+            got += 1;
+        }
+        assert!(got >= (8_000 - used) / 9, "{got} of {}", 8_000 - used);
+        assert!(quota.used().files < 8_000);
+    }
+
+    #[test]
+    fn alone_or_with_a_share_of_everything_a_session_may_use_the_whole_quota() {
+        let quota = limits(u64::MAX, 10, u64::MAX, 10);
+        let (first, second) = (quota.session(), quota.session());
+        for _ in 0..6 {
+            first.charge_file().unwrap();
+        }
+        // A share of all of it is all that is left.
+        for _ in 0..4 {
+            second.charge_file().unwrap();
+        }
+        assert_eq!(
+            second.charge_file(),
+            Err(QuotaExceeded::ServerFiles { limit: 10 })
+        );
     }
 
     #[test]
