@@ -21,6 +21,22 @@ use std::sync::{Arc, Mutex};
 /// allocator's own overhead.
 pub const DEFAULT_MEMORY_FRACTION: f64 = 0.5;
 
+/// What the budget keeps for the server process itself, outside every reservation: its code,
+/// the runtime and the workers' stacks and the allocator's metadata (an idle release server
+/// holds 17–21 MiB), and the free pages the allocator keeps for reuse, which count in its
+/// resident size (see [`process_reserve`]).
+pub const PROCESS_BASE: u64 = 32 << 20;
+
+/// The part of the budget kept for the process: [`PROCESS_BASE`] and a thirty-second of the
+/// budget for the allocator's retained pages, at most a quarter of it.
+///
+/// NOTE: without it, reservations could fill the whole budget and the process's own memory
+/// came on top: 8 clients holding the largest `arm-1000` batches a 1 GiB budget admits
+/// (scripts/hostile.py `batch`) took the server to 1,004–1,025 MiB resident.
+pub fn process_reserve(limit: u64) -> u64 {
+    (PROCESS_BASE + limit / 32).min(limit / 4)
+}
+
 /// Fallback budget when the machine's memory cannot be read: 4 GiB.
 pub const FALLBACK_MAX_MEMORY: u64 = 4 << 30;
 
@@ -83,6 +99,8 @@ pub fn human_bytes(bytes: u64) -> String {
 #[derive(Debug)]
 pub struct MemoryBudget {
     limit: u64,
+    /// Bytes of `limit` no reservation may take (the process's own, see [`process_reserve`]).
+    process: u64,
     session_limit: u64,
     slots: u64,
     slot_bytes: u64,
@@ -97,11 +115,19 @@ struct Pool {
 }
 
 impl MemoryBudget {
-    /// A budget of `limit` bytes in all, at most `session_limit` per session, that keeps
+    /// A budget of `limit` bytes in all, `process` of which are kept for the process itself
+    /// (see [`process_reserve`]), at most `session_limit` per session, that keeps
     /// `slot_bytes` for each of `slots` connections until they open.
-    pub fn new(limit: u64, session_limit: u64, slots: usize, slot_bytes: u64) -> Arc<MemoryBudget> {
+    pub fn new(
+        limit: u64,
+        process: u64,
+        session_limit: u64,
+        slots: usize,
+        slot_bytes: u64,
+    ) -> Arc<MemoryBudget> {
         Arc::new(MemoryBudget {
             limit,
+            process,
             session_limit,
             slots: slots as u64,
             slot_bytes,
@@ -135,11 +161,14 @@ impl MemoryBudget {
         self.kept_for(self.slots.saturating_sub(pool.open))
     }
 
-    /// Bytes kept for `slots` connections to come: at most half the budget, so that a server
+    /// Bytes kept for `slots` connections to come (at most half the budget, so that a server
     /// given less memory than all its connections would take still lets sessions use the
-    /// other half.
+    /// other half) and for the process itself.
     fn kept_for(&self, slots: u64) -> u64 {
-        slots.saturating_mul(self.slot_bytes).min(self.limit / 2)
+        slots
+            .saturating_mul(self.slot_bytes)
+            .min(self.limit / 2)
+            .saturating_add(self.process)
     }
 
     /// Takes `bytes` from the shared pool (beyond an account's allowance) if they fit
@@ -311,7 +340,7 @@ mod tests {
 
     #[test]
     fn reservations_are_bounded_and_given_back() {
-        let budget = MemoryBudget::new(1000, 600, 0, 0);
+        let budget = MemoryBudget::new(1000, 0, 600, 0, 0);
         let a = budget.open_account(100, 0).unwrap();
         let b = budget.open_account(100, 0).unwrap();
         assert_eq!(budget.used(), 200);
@@ -346,7 +375,7 @@ mod tests {
 
     #[test]
     fn the_allowance_is_held_and_used_first() {
-        let budget = MemoryBudget::new(1000, 500, 0, 0);
+        let budget = MemoryBudget::new(1000, 0, 500, 0, 0);
         let a = budget.open_account(10, 100).unwrap();
         assert_eq!(budget.used(), 110);
         let small = a.reserve(80, "small").unwrap();
@@ -368,8 +397,21 @@ mod tests {
     }
 
     #[test]
+    fn the_process_reserve_is_never_reserved() {
+        let budget = MemoryBudget::new(1000, 100, 1000, 0, 0);
+        let a = budget.open_account(0, 0).unwrap();
+        let e = a.reserve(901, "a batch").unwrap_err();
+        assert!(e.message.contains("only 900 B left"), "{}", e.message);
+        let _held = a.reserve(900, "a batch").unwrap();
+        assert!(budget.open_account(1, 0).is_none());
+        // The default: the base and a thirty-second, at most a quarter.
+        assert_eq!(process_reserve(1 << 30), (32 << 20) + (32 << 20));
+        assert_eq!(process_reserve(64 << 20), 16 << 20);
+    }
+
+    #[test]
     fn a_full_server_refuses_connections() {
-        let budget = MemoryBudget::new(250, 100, 0, 0);
+        let budget = MemoryBudget::new(250, 0, 100, 0, 0);
         let _a = budget.open_account(100, 0).unwrap();
         let _b = budget.open_account(100, 0).unwrap();
         assert!(budget.open_account(100, 0).is_none());
@@ -378,7 +420,7 @@ mod tests {
     #[test]
     fn room_is_kept_for_connections_not_open_yet() {
         // Three connection slots of 110 bytes each (10 buffers, 100 allowance).
-        let budget = MemoryBudget::new(1000, 1000, 3, 110);
+        let budget = MemoryBudget::new(1000, 0, 1000, 3, 110);
         let hog = budget.open_account(10, 100).unwrap();
         // 1000 - 110 (the hog's own) - 2 × 110 (kept for the two slots to come) = 670 more.
         let e = hog.reserve(100 + 671, "a hog's batch").unwrap_err();

@@ -153,6 +153,7 @@ impl Services {
             exec: Executor::start(config.sim_threads)?,
             memory: MemoryBudget::new(
                 config.max_memory,
+                crate::budget::process_reserve(config.max_memory),
                 config.max_session_memory,
                 config.max_connections,
                 BUFFER_RESERVATION + SMALL_ENV_ALLOWANCE,
