@@ -196,8 +196,11 @@ async fn a_thousand_compartment_ros2_batch_is_admitted_with_its_banded_jacobian(
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_step_over_its_cpu_budget_is_cut_off_and_the_episode_ends() {
+    // NOTE: CPU time, so load cannot lengthen the step, but a faster host shortens it: with
+    // 50 ms the step below sometimes finished in budget on a fast guest (the step takes
+    // tens of milliseconds there). 5 ms leaves it an order of magnitude over.
     let config = Config {
-        max_step_time: Duration::from_millis(50),
+        max_step_time: Duration::from_millis(5),
         ..Config::default()
     };
     let server = TestServer::start(config).await;
