@@ -106,8 +106,8 @@ class Tally:
     def __init__(self) -> None:
         self.counts: Dict[str, int] = {}
 
-    def add(self, what: str) -> None:
-        self.counts[what] = self.counts.get(what, 0) + 1
+    def add(self, what: str, n: int = 1) -> None:
+        self.counts[what] = self.counts.get(what, 0) + n
 
 
 _MAKE_LINES: Dict[Tuple[str, str, int], bytes] = {}
@@ -153,7 +153,12 @@ async def batch(host: str, port: int, stop: float, tally: Tally) -> None:
     step = line({"type": "step", "data": {"actions": actions}})
     while time.monotonic() < stop:
         reply = await peer.raw(step)
-        tally.add("batch step" if b'"error"' not in reply[:64] else "batch step error")
+        ok = b'"error"' not in reply[:64]
+        tally.add("batch step" if ok else "batch step error")
+        if ok:
+            # Batches differ in size (each client halves `count` until the budget admits
+            # it): the environment steps are the work the attack got done.
+            tally.add("batch environment steps", n)
 
 
 async def heavy_make(peer: Peer, tally: Tally) -> Optional[bytes]:
