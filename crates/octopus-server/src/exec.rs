@@ -82,7 +82,7 @@ where
 /// values (4 MB) per step: milliseconds each, which on the reactor thread every other
 /// connection it serves would wait for. Below it (the Python vector env's batches of
 /// `food`: a few thousand values, tens of microseconds) a hand-off to a worker would cost
-/// more than the work.
+/// more than the work. Applied by [`crate::session::SimHandle::with_values`].
 pub const OFF_REACTOR_VALUES: usize = 16 * 1024;
 
 /// The CPU time a session's work has used, in nanoseconds: its place in the queue.

@@ -10,7 +10,7 @@
 
 use crate::batch::Batch;
 use crate::budget::{Account, MemoryBudget, Reservation};
-use crate::exec::{ExecError, Executor, Once, SessionClock, Units, Work};
+use crate::exec::{ExecError, Executor, Once, SessionClock, Units, Work, OFF_REACTOR_VALUES};
 use crate::limits::Config;
 use octopus_protocol::ProtoError;
 use octopus_sim::{Env, ResetInfo, ResetOptions, StepOutcome};
@@ -388,6 +388,34 @@ impl SimHandle {
             .run_with(&self.clock, Once::new(f), units)
             .await
             .map_err(|_| ProtoError::internal("the simulation workers have stopped"))
+    }
+
+    /// Runs `f` on `held` (something taken out of the session, or the session itself) and
+    /// hands both back: on the executor as a long unit, charged to this session, when
+    /// `values` (the numbers `f` reads or writes) is over [`OFF_REACTOR_VALUES`], and on the
+    /// calling task otherwise, where a hand-off would cost more than the work. If the
+    /// executor fails, `held` is lost with it: the session is marked failed.
+    pub async fn with_values<T, R, F>(
+        &self,
+        values: usize,
+        mut held: T,
+        f: F,
+    ) -> Result<(T, R), ProtoError>
+    where
+        T: Send + 'static,
+        R: Send + 'static,
+        F: FnOnce(&mut T) -> R + Send + 'static,
+    {
+        if values <= OFF_REACTOR_VALUES {
+            let out = f(&mut held);
+            return Ok((held, out));
+        }
+        self.compute(Units::Long, move || {
+            let out = f(&mut held);
+            (held, out)
+        })
+        .await
+        .inspect_err(|_| self.mark_failed())
     }
 }
 

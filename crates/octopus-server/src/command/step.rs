@@ -13,7 +13,7 @@
 use super::{Apply, Context};
 use crate::action::{Action, ActionRules, BatchAction, Clamp};
 use crate::batch::{Batch, StepFailure};
-use crate::exec::{CpuBudget, Units, OFF_REACTOR_VALUES, SLICE};
+use crate::exec::{CpuBudget, Units, SLICE};
 use crate::session::{Mode, Session, SessionWork};
 use octopus_protocol::{BatchStepRequest, ReplyBody, StepReply, StepRequest};
 use octopus_protocol::{ErrorCode, ProtoError};
@@ -154,22 +154,16 @@ impl Apply for BatchStepRequest {
     /// run in parallel and in slices; any defect refuses the whole request before anything
     /// steps.
     async fn apply(self, ctx: &Context<'_>) -> Result<ReplyBody, ProtoError> {
-        let mut session = ctx.sim.take()?;
+        let session = ctx.sim.take()?;
         let (values_in, values_out) = batch_values(&session);
-        let (mut session, checked) = if values_in > OFF_REACTOR_VALUES {
-            // If this future is dropped (the client left), the session goes with the closure,
-            // as with the parts below.
-            ctx.sim
-                .compute(Units::Long, move || {
-                    let checked = check_batch_step(&self, &mut session);
-                    (session, checked)
-                })
-                .await
-                .inspect_err(|_| ctx.sim.mark_failed())?
-        } else {
-            let checked = check_batch_step(&self, &mut session);
-            (session, checked)
-        };
+        // If this future is dropped (the client left), the session goes with the closure,
+        // as with the parts below.
+        let (mut session, checked) = ctx
+            .sim
+            .with_values(values_in, session, move |session| {
+                check_batch_step(&self, session)
+            })
+            .await?;
         let (flat, mut batch) = match checked {
             // The batch leaves the session while its parts run; nothing sees the session
             // until it is restored below, with the batch back in it.
@@ -200,18 +194,10 @@ impl Apply for BatchStepRequest {
                 return Err(e);
             }
         };
-        let (mut batch, result) = if values_out > OFF_REACTOR_VALUES {
-            ctx.sim
-                .compute(Units::Long, move || {
-                    let result = batch.join_step(outputs);
-                    (batch, result)
-                })
-                .await
-                .inspect_err(|_| ctx.sim.mark_failed())?
-        } else {
-            let result = batch.join_step(outputs);
-            (batch, result)
-        };
+        let (mut batch, result) = ctx
+            .sim
+            .with_values(values_out, batch, move |batch| batch.join_step(outputs))
+            .await?;
         let reply = match result {
             Ok(reply) => Ok(ReplyBody::BatchStep(reply)),
             Err(StepFailure::Failed(e)) => Err(e),
