@@ -212,6 +212,8 @@ CASES: List[Case] = [
     Case("inline-missing-arm", b'{"id":"c","type":"make","data":{"scene":{"name":"x","task":{"kind":"target"}}}}', "invalid_scene"),
     Case("override-unknown", b'{"id":"c","type":"make","data":{"scene":"food","overrides":{"warp":9}}}', "invalid_scene"),
     Case("override-not-number", b'{"id":"c","type":"make","data":{"scene":"food","overrides":{"pressure":"high"}}}', "bad_request"),
+    Case("schedule-unknown", b'{"id":"c","type":"make","data":{"scene":"food","schedule":"symplectic_euler"}}', "bad_request"),
+    Case("schedule-object", b'{"id":"c","type":"make","data":{"scene":"food","schedule":{"method":"rk4"}}}', "bad_request"),
     # ----------------------------------------------------------------- set_state
     Case("state-wrong-size", state_edited(_drop_last("ode")), "bad_request"),
     Case("state-null-value", state_edited(_set_first("ode", None)), "bad_request"),

@@ -237,6 +237,37 @@ def test_pickled_envs_open_their_own_sessions(server):
         envs.close()
 
 
+def test_a_named_schedule_reaches_every_env_and_survives_pickling(server):
+    import pickle
+
+    single = OctopusArmEnv("legacy-food", server.host, server.port, schedule="symplectic_euler_75")
+    envs = OctopusArmVectorEnv(2, "legacy-food", server.host, server.port, schedule="symplectic_euler_75")
+    plain = OctopusArmEnv("legacy-food", server.host, server.port)
+    copy = pickle.loads(pickle.dumps(single))
+    try:
+        for env in (single, envs, copy):
+            assert env.octopus_spec["steps_per_action"] == 75
+            assert env.octopus_spec["step"] == 5.0 / 75.0
+        assert plain.octopus_spec["steps_per_action"] == 25
+        act = np.full(single.action_space.shape, 0.7)
+        first = []
+        for env in (single, copy, plain):
+            env.reset(seed=9)
+            first.append(env.step(act)[0])
+        envs.reset(seed=[9, 9])
+        batch = envs.step(np.stack([act, act]))[0]
+        np.testing.assert_array_equal(first[0], first[1])
+        np.testing.assert_array_equal(batch[0], first[0])
+        np.testing.assert_array_equal(batch[1], first[0])
+        assert not np.array_equal(first[0], first[2]), "the schedule changed nothing"
+        with pytest.raises(OctopusError) as refused:
+            OctopusArmEnv("food", server.host, server.port, schedule="fastest")
+        assert refused.value.code == "bad_request" and "symplectic_euler_75" in str(refused.value)
+    finally:
+        for env in (single, envs, plain, copy):
+            env.close()
+
+
 def test_a_session_closed_by_the_server_is_reopened_by_reset(start_server):
     import select
 

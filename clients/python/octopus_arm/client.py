@@ -629,6 +629,7 @@ class Client:
         scene: Union[str, Mapping[str, Any], None] = None,
         *,
         overrides: Optional[Mapping[str, float]] = None,
+        schedule: Optional[str] = None,
         clamp_actions: Optional[bool] = None,
         count: Optional[int] = None,
         autoreset: Optional[str] = None,
@@ -641,6 +642,11 @@ class Client:
             scene: A built-in scene name (``"food"``, ``"target"``, ...), an inline
                 scene object, or ``None`` for the server's default scene.
             overrides: Scene constants to override, e.g. ``{"pressure": 12.0}``.
+            schedule: A named integration schedule instead of the scene's own
+                integrator, over the same action duration (protocol 4.2):
+                ``"rk4_25"`` (the 2006 setting) or ``"symplectic_euler_75"`` (as
+                accurate on the legacy scenes with 75 force evaluations per action
+                instead of 100).
             clamp_actions: Clamp out-of-range actions to [0, 1] instead of
                 rejecting them with ``bad_action``.
             count: Make a batch of this many environments of the scene instead
@@ -671,6 +677,8 @@ class Client:
             data["scene"] = scene
         if overrides is not None:
             data["overrides"] = dict(overrides)
+        if schedule is not None:
+            data["schedule"] = schedule
         if clamp_actions is not None:
             data["clamp_actions"] = bool(clamp_actions)
         if count is not None:

@@ -175,6 +175,9 @@ class OctopusArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             ``close_client`` is true.
         compartments: Make the generated ``arm-N`` scene with N compartments.
         overrides: Scene constants to override at ``make``.
+        schedule: A named integration schedule instead of the scene's own integrator,
+            e.g. ``"symplectic_euler_75"`` (protocol 4.2: as accurate as the default on the
+            legacy scenes with 75 force evaluations per action instead of 100).
         clamp_actions: Let the server clamp out-of-range actions instead of rejecting them.
         reset_options: Default options for every reset (merged under the ``options``
             given to :meth:`reset`).
@@ -218,6 +221,7 @@ class OctopusArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         client: Optional[Client] = None,
         compartments: Optional[int] = None,
         overrides: Optional[Mapping[str, float]] = None,
+        schedule: Optional[str] = None,
         clamp_actions: bool = False,
         reset_options: Optional[Mapping[str, Any]] = None,
         timeout: Optional[float] = DEFAULT_TIMEOUT,
@@ -238,6 +242,7 @@ class OctopusArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
             scene=scene,
             compartments=compartments,
             overrides=dict(overrides) if overrides else None,
+            schedule=schedule,
             clamp_actions=clamp_actions,
             reset_options=dict(reset_options) if reset_options else None,
             timeout=timeout,
@@ -289,6 +294,7 @@ class OctopusArmEnv(gymnasium.Env[np.ndarray, np.ndarray]):
         return self.client.make(
             self._scene,
             overrides=a["overrides"],
+            schedule=a["schedule"],
             clamp_actions=a["clamp_actions"],
             encoding=a["encoding"],
         )

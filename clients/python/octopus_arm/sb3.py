@@ -137,7 +137,7 @@ class OctopusArmVecEnv(VectorEnvVecEnv):
     """``num_envs`` arms of one scene as an SB3 ``VecEnv`` (same-step autoreset, on the server).
 
     Takes the arguments of :class:`~octopus_arm.vector.OctopusArmVectorEnv` (scene, host,
-    port, client, compartments, overrides, clamp_actions, reset_options, timeout,
+    port, client, compartments, overrides, schedule, clamp_actions, reset_options, timeout,
     finite_bounds, encoding, keepalive, token); the autoreset mode is always same-step.
     Observation bounds default to finite (``finite_bounds=True``: SB3's ``check_env``
     warns about infinite boxes; the server's observations are finite anyway).

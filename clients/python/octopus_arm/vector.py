@@ -70,6 +70,9 @@ class OctopusArmVectorEnv(VectorEnv):
             closed by :meth:`close` only if ``close_client`` is true.
         compartments: The generated ``arm-N`` scene with N compartments.
         overrides: Scene constants to override, for every environment.
+        schedule: A named integration schedule instead of the scene's own integrator,
+            e.g. ``"symplectic_euler_75"`` (protocol 4.2: as accurate as the default on the
+            legacy scenes with 75 force evaluations per action instead of 100).
         clamp_actions: Let the server clamp out-of-range actions.
         reset_options: Default options for every reset (merged under ``options``).
         timeout: Client timeout in seconds (ignored when ``client`` is given).
@@ -115,6 +118,7 @@ class OctopusArmVectorEnv(VectorEnv):
         client: Optional[Client] = None,
         compartments: Optional[int] = None,
         overrides: Optional[Mapping[str, float]] = None,
+        schedule: Optional[str] = None,
         clamp_actions: bool = False,
         reset_options: Optional[Mapping[str, Any]] = None,
         timeout: Optional[float] = DEFAULT_TIMEOUT,
@@ -142,6 +146,7 @@ class OctopusArmVectorEnv(VectorEnv):
             scene=scene,
             compartments=compartments,
             overrides=dict(overrides) if overrides else None,
+            schedule=schedule,
             clamp_actions=clamp_actions,
             reset_options=dict(reset_options) if reset_options else None,
             timeout=timeout,
@@ -187,6 +192,7 @@ class OctopusArmVectorEnv(VectorEnv):
         return self.client.make(
             self._scene,
             overrides=a["overrides"],
+            schedule=a["schedule"],
             clamp_actions=a["clamp_actions"],
             count=self.num_envs,
             autoreset=self._mode,

@@ -57,6 +57,10 @@ pub struct MakeRequest {
     /// Scene constants to override, by snake_case name.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub overrides: Option<BTreeMap<String, f64>>,
+    /// Integrate with this named schedule instead of the scene's own
+    /// integrator, over the same action duration (PROTOCOL.md 4.2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<octopus_sim::Schedule>,
     /// Clamp finite out-of-range actions instead of refusing them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clamp_actions: Option<bool>,

@@ -104,6 +104,11 @@ fn every_request_type_matches_the_schema() {
             encoding: Some(Encoding::F64),
             ..Default::default()
         }),
+        Command::Make(MakeRequest {
+            scene: Some(SceneRef::Name("legacy-food".into())),
+            schedule: Some(octopus_sim::Schedule::SymplecticEuler75),
+            ..Default::default()
+        }),
         Command::BatchReset(BatchResetRequest {
             seeds: vec![Some(Seed(1)), None],
             options: None,

@@ -71,5 +71,7 @@ pub use env::{
 };
 pub use error::{BatchError, CatalogueError, EnvError, SceneError};
 pub use laws::{BaseLaw, FrictionLaw, LawOverrides, Laws, MuscleLaw, PressureLaw, Variant};
-pub use scene::{ArmGenerator, Scene, SceneCatalogue, SceneFormat, BUILTIN_SCENES, DEFAULT_SCENE};
+pub use scene::{
+    ArmGenerator, Scene, SceneCatalogue, SceneFormat, Schedule, BUILTIN_SCENES, DEFAULT_SCENE,
+};
 pub use task::TaskState;

@@ -137,8 +137,8 @@ class OctopusArmRayVectorEnv(VectorEnv):
         startup_timeout: Seconds for an actor to start (be scheduled, import, start its server).
         max_restarts: Replacements of one actor in a row (without a good step between) before
             :class:`RayEnvError` is raised.
-        autoreset_mode, compartments, overrides, clamp_actions, reset_options, timeout,
-        finite_bounds, encoding, keepalive, token, max_episode_steps: As for
+        autoreset_mode, compartments, overrides, schedule, clamp_actions, reset_options,
+        timeout, finite_bounds, encoding, keepalive, token, max_episode_steps: As for
             :class:`~octopus_arm.vector.OctopusArmVectorEnv` (``timeout`` is the actor's
             client timeout; ``token`` is needed only if ``server_args`` set one).
 
@@ -168,6 +168,7 @@ class OctopusArmRayVectorEnv(VectorEnv):
         autoreset_mode: Any = "next_step",
         compartments: Optional[int] = None,
         overrides: Optional[Mapping[str, float]] = None,
+        schedule: Optional[str] = None,
         clamp_actions: bool = False,
         reset_options: Optional[Mapping[str, Any]] = None,
         timeout: Optional[float] = DEFAULT_TIMEOUT,
@@ -192,6 +193,7 @@ class OctopusArmRayVectorEnv(VectorEnv):
             scene=scene,
             compartments=compartments,
             overrides=dict(overrides) if overrides else None,
+            schedule=schedule,
             clamp_actions=clamp_actions,
             reset_options=dict(reset_options) if reset_options else None,
             timeout=timeout,

@@ -138,7 +138,12 @@ impl MakeWork {
         session: &mut Session,
     ) -> Result<Option<ReplyBody>, ProtoError> {
         let record_dir = record_dir(request.record, &session.config)?;
-        let scene = build_scene(request.scene, request.overrides.as_ref(), &session.config)?;
+        let scene = build_scene(
+            request.scene,
+            request.overrides.as_ref(),
+            request.schedule,
+            &session.config,
+        )?;
         let count = self.count;
         if count.is_some() && request.record == Some(true) {
             return Err(ProtoError::bad_request(
@@ -365,10 +370,12 @@ fn record_dir(
     }
 }
 
-/// Resolves the requested scene, applies overrides and checks the limits.
+/// Resolves the requested scene, applies overrides and the schedule, and checks the limits
+/// (the schedule before them: it sets the steps per action the compute budget is of).
 fn build_scene(
     scene: Option<SceneRef>,
     overrides: Option<&std::collections::BTreeMap<String, f64>>,
+    schedule: Option<octopus_sim::Schedule>,
     config: &Config,
 ) -> Result<Scene, ProtoError> {
     let mut scene = match scene {
@@ -381,6 +388,15 @@ fn build_scene(
     if let Some(overrides) = overrides {
         scene.apply_overrides(overrides).map_err(|e| {
             ProtoError::new(ErrorCode::InvalidScene, format!("invalid override: {e}"))
+        })?;
+    }
+    if let Some(schedule) = schedule {
+        scene.integrator = schedule.applied_to(&scene.integrator);
+        scene.validate().map_err(|e| {
+            ProtoError::new(
+                ErrorCode::InvalidScene,
+                format!("invalid with schedule {schedule}: {e}"),
+            )
         })?;
     }
     check_limits(&scene, config)?;

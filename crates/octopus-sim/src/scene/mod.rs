@@ -4,6 +4,7 @@ mod builtin;
 mod catalogue;
 mod generate;
 mod io;
+mod schedule;
 mod types;
 mod validate;
 mod xml;
@@ -14,5 +15,6 @@ pub use catalogue::{
 };
 pub use generate::{ArmGenerator, MassProfile};
 pub use io::SceneFormat;
+pub use schedule::Schedule;
 pub use types::*;
 pub use xml::XML_CONSTANT_NAMES;
