@@ -29,7 +29,8 @@ Modes:
                process of their own. Reports the honest step latency p99 alone and under
                attack and their ratio (fails over ``--max-ratio``, default 3), the server's
                RSS peak against its ``--max-memory`` (fails over it), and checks every honest
-               episode's recording (one line per step, none lost).
+               episode's recording (one line per step, none lost). The server runs with
+               ``--worker-priority idle`` (``--worker-priority low`` for the default's figure).
   ci           busy, then slow-reader, then steps with 50 clients for 15 s: about 30 s.
 
 Examples:
@@ -379,7 +380,8 @@ async def honest_phase(srv: Server, clients: int, duration: float, episodes: Lis
     return stats, peak
 
 
-async def run_hostile(binary: str, honest: int, hostile: int, duration: float, max_memory_mib: int, max_ratio: float) -> bool:
+async def run_hostile(binary: str, honest: int, hostile: int, duration: float, max_memory_mib: int, max_ratio: float,
+                      worker_priority: str = "idle") -> bool:
     """The hostile mix; its recordings (about 0.9 GB a run, the `recorder` kind's share of the
     disk quota included) are deleted afterwards unless ``LOAD_KEEP_RECORDINGS=1``."""
     import shutil
@@ -387,7 +389,8 @@ async def run_hostile(binary: str, honest: int, hostile: int, duration: float, m
 
     record_dir = tempfile.mkdtemp(prefix="octopus-hostile-")
     try:
-        return await _run_hostile(record_dir, binary, honest, hostile, duration, max_memory_mib, max_ratio)
+        return await _run_hostile(record_dir, binary, honest, hostile, duration, max_memory_mib, max_ratio,
+                                  worker_priority)
     finally:
         if os.environ.get("LOAD_KEEP_RECORDINGS"):
             print(f"  recordings kept in {record_dir}")
@@ -396,7 +399,7 @@ async def run_hostile(binary: str, honest: int, hostile: int, duration: float, m
 
 
 async def _run_hostile(record_dir: str, binary: str, honest: int, hostile: int, duration: float, max_memory_mib: int,
-                       max_ratio: float) -> bool:
+                       max_ratio: float, worker_priority: str) -> bool:
     import multiprocessing
 
     import hostile as hostile_clients  # scripts/hostile.py, beside this script
@@ -404,6 +407,7 @@ async def _run_hostile(record_dir: str, binary: str, honest: int, hostile: int, 
     srv = Server(
         binary, "--max-memory", f"{max_memory_mib}MiB", "--record-dir", record_dir,
         "--write-timeout", "5", "--max-connections", str(honest + hostile + 16),
+        "--worker-priority", worker_priority,
     )
     episodes: List[Tuple[str, int]] = []
     try:
@@ -431,7 +435,7 @@ async def _run_hostile(record_dir: str, binary: str, honest: int, hostile: int, 
     ratio = p99h / p99a if p99a > 0 else float("inf")
     peak = max(peak_alone, peak_attacked)
     print(f"hostile: {honest} honest clients (food), {hostile} hostile clients, {duration:.0f} s per phase, "
-          f"--max-memory {max_memory_mib} MiB")
+          f"--max-memory {max_memory_mib} MiB, --worker-priority {worker_priority}")
     for name, st in (("alone", alone), ("under attack", attacked)):
         lat = st.latencies
         print(f"  honest {name}: {st.steps} steps; latency ms p50 %.2f p90 %.2f p99 %.2f max %.2f; errors {len(st.errors)}"
@@ -466,6 +470,9 @@ def main() -> int:
     p.add_argument("--hostile", type=int, default=8, help="hostile: hostile clients")
     p.add_argument("--max-memory-mib", type=int, default=1024, help="hostile: the server's --max-memory, MiB")
     p.add_argument("--max-ratio", type=float, default=3.0, help="hostile: allowed honest p99 ratio")
+    p.add_argument("--worker-priority", choices=["idle", "low", "normal"], default="idle",
+                   help="hostile: the server's --worker-priority (default idle, the setting for a server "
+                        "whose clients compete; docs/ROBUSTNESS.md)")
     a = p.parse_args()
     if not (os.path.isfile(a.bin) and os.access(a.bin, os.X_OK)):
         print(f"no server binary at {a.bin}: build it (cargo build --release -p octopus-cli) or pass --bin", file=sys.stderr)
@@ -481,7 +488,8 @@ def main() -> int:
         if a.mode == "slow-reader":
             return await run_slow_reader(a.bin, a.duration or 15, a.write_timeout, a.slow_rss_mib)
         if a.mode == "hostile":
-            return await run_hostile(a.bin, a.honest, a.hostile, a.duration or 30, a.max_memory_mib, a.max_ratio)
+            return await run_hostile(a.bin, a.honest, a.hostile, a.duration or 30, a.max_memory_mib, a.max_ratio,
+                                     a.worker_priority)
         results = [
             await run_busy(a.bin, a.limit, a.extra),
             await run_slow_reader(a.bin, a.duration or 10, a.write_timeout, a.slow_rss_mib),

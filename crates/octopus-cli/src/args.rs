@@ -15,6 +15,7 @@ use octopus_server::limits::{
     DEFAULT_MAX_FOOD, DEFAULT_MAX_STEP_SECONDS, DEFAULT_MAX_TARGETS, DEFAULT_MAX_UNAUTHENTICATED,
     DEFAULT_PORT, DEFAULT_SHUTDOWN_GRACE_S, DEFAULT_WRITE_TIMEOUT_S, TOKEN_ENV,
 };
+use octopus_server::thread_priority::WorkerPriority;
 use octopus_server::Config;
 use octopus_sim::Variant;
 use std::net::IpAddr;
@@ -65,6 +66,31 @@ pub enum VariantArg {
     Described,
     /// What the 2006 Java program computed.
     Legacy,
+}
+
+/// What the simulation workers yield to, named on the command line
+/// (`octopus_server::thread_priority::WorkerPriority`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WorkerPriorityArg {
+    /// `nice` +10: a normal thread gets about nine tenths of a contended core; heavy work
+    /// still progresses beside other busy processes.
+    Low,
+    /// `SCHED_IDLE`: heavy work runs only on CPU time nothing else wants, and yields at once
+    /// to light requests and clients; for servers whose clients compete (docs/ROBUSTNESS.md).
+    /// Beside another CPU-bound process, heavy work all but stops.
+    Idle,
+    /// The same priority as the rest of the server.
+    Normal,
+}
+
+impl From<WorkerPriorityArg> for WorkerPriority {
+    fn from(p: WorkerPriorityArg) -> WorkerPriority {
+        match p {
+            WorkerPriorityArg::Low => WorkerPriority::Low,
+            WorkerPriorityArg::Idle => WorkerPriority::Idle,
+            WorkerPriorityArg::Normal => WorkerPriority::Normal,
+        }
+    }
 }
 
 impl From<VariantArg> for Variant {
@@ -286,6 +312,12 @@ pub struct ServeArgs {
     #[arg(long, value_parser = at_least_one)]
     pub sim_threads: Option<usize>,
 
+    /// What the simulation workers (makes, long steps, batches) yield to: `low` (nice +10),
+    /// `idle` (SCHED_IDLE: light requests and clients first, for a server whose clients
+    /// compete; heavy work all but stops beside any other busy process) or `normal`.
+    #[arg(long, value_enum, default_value = "low")]
+    pub worker_priority: WorkerPriorityArg,
+
     /// Access token clients must send in `hello` before anything else.
     /// Required to bind an address other than loopback.
     #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
@@ -457,6 +489,7 @@ impl ServeArgs {
             disk_quota: DiskQuota::new(self.disk_limits()),
             max_batch: self.max_batch,
             sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
+            worker_priority: self.worker_priority.into(),
             max_memory,
             max_session_memory: self
                 .max_session_memory
@@ -600,6 +633,23 @@ mod tests {
             Command::Serve(a) => *a,
             other => panic!("not serve: {other:?}"),
         }
+    }
+
+    #[test]
+    fn worker_priority_defaults_to_low_and_takes_idle_and_normal() {
+        assert_eq!(
+            serve(&[]).config().unwrap().worker_priority,
+            WorkerPriority::Low
+        );
+        for (arg, want) in [
+            ("idle", WorkerPriority::Idle),
+            ("low", WorkerPriority::Low),
+            ("normal", WorkerPriority::Normal),
+        ] {
+            let config = serve(&["--worker-priority", arg]).config().unwrap();
+            assert_eq!(config.worker_priority, want, "{arg}");
+        }
+        assert!(Cli::try_parse_from(["octopus", "serve", "--worker-priority", "high"]).is_err());
     }
 
     #[test]

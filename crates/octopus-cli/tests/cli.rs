@@ -78,6 +78,53 @@ fn sigint_also_stops_it() {
     assert_eq!(served.wait(), Some(0));
 }
 
+/// The scheduling policy (`/proc/PID/task/TID/stat` field 41) of each of the server's
+/// simulation workers, once all have set theirs away from `SCHED_OTHER` (0), or `None` when
+/// the deadline passes first.
+#[cfg(target_os = "linux")]
+fn worker_policies(pid: u32, deadline: Instant) -> Option<Vec<u32>> {
+    loop {
+        let mut policies = Vec::new();
+        for task in std::fs::read_dir(format!("/proc/{pid}/task"))
+            .ok()?
+            .flatten()
+        {
+            let dir = task.path();
+            let comm = std::fs::read_to_string(dir.join("comm")).unwrap_or_default();
+            if !comm.starts_with("octopus-sim-") {
+                continue;
+            }
+            let stat = std::fs::read_to_string(dir.join("stat")).unwrap_or_default();
+            // Fields after the command name, which is in parentheses and may hold spaces.
+            let after = stat.rsplit_once(')').map_or("", |(_, rest)| rest);
+            let policy = after
+                .split_whitespace()
+                .nth(38)
+                .and_then(|f| f.parse().ok());
+            policies.push(policy.unwrap_or(0));
+        }
+        if !policies.is_empty() && policies.iter().all(|&p| p != 0) {
+            return Some(policies);
+        }
+        if Instant::now() > deadline {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn worker_priority_idle_puts_every_simulation_worker_in_sched_idle() {
+    let served = Served::start(&["--worker-priority", "idle", "--sim-threads", "2"]);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let policies = worker_policies(served.child.id(), deadline);
+    // SCHED_IDLE is 5; a kernel that refused it leaves the workers at SCHED_OTHER (0).
+    assert_eq!(policies, Some(vec![5, 5]));
+    served.signal("-TERM");
+    assert_eq!(served.wait(), Some(0));
+}
+
 #[test]
 fn flags_reach_the_server() {
     let served = Served::start(&[

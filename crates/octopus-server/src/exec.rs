@@ -417,8 +417,17 @@ impl Drop for CancelOnDrop {
 }
 
 impl Executor {
-    /// Starts `threads` workers (at least one) sharing as many CPU slots.
+    /// Starts `threads` workers (at least one) sharing as many CPU slots, at the default
+    /// [`WorkerPriority`](crate::thread_priority::WorkerPriority).
     pub fn start(threads: usize) -> std::io::Result<Executor> {
+        Executor::start_at(threads, crate::thread_priority::WorkerPriority::default())
+    }
+
+    /// Starts `threads` workers (at least one) sharing as many CPU slots, at `priority`.
+    pub fn start_at(
+        threads: usize,
+        priority: crate::thread_priority::WorkerPriority,
+    ) -> std::io::Result<Executor> {
         let threads = threads.max(1);
         let shared = Arc::new(Shared {
             state: Mutex::new(State {
@@ -437,7 +446,7 @@ impl Executor {
             std::thread::Builder::new()
                 .name(format!("octopus-sim-{i}"))
                 .spawn(move || {
-                    crate::thread_priority::simulation_worker();
+                    crate::thread_priority::simulation_worker(priority);
                     worker(&shared)
                 })?;
         }

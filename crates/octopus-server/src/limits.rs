@@ -206,6 +206,8 @@ pub struct Config {
     /// by all sessions (default: [`default_sim_threads`]). With 1, a batch is
     /// stepped on its session's own thread, one environment after another.
     pub sim_threads: usize,
+    /// What those workers yield to (default: [`WorkerPriority::Low`](crate::thread_priority::WorkerPriority)).
+    pub worker_priority: crate::thread_priority::WorkerPriority,
     /// Directory where every episode of every session is recorded (default:
     /// none, nothing is recorded). Sessions may opt out with `make`'s
     /// `"record": false`.
@@ -248,6 +250,7 @@ impl Default for Config {
             token: None,
             max_batch: DEFAULT_MAX_BATCH,
             sim_threads: default_sim_threads(),
+            worker_priority: crate::thread_priority::WorkerPriority::default(),
             record_dir: None,
             max_memory: crate::budget::default_max_memory(),
             max_session_memory: crate::budget::default_max_session_memory(

@@ -150,7 +150,7 @@ impl Services {
     /// Starts the executor (`config.sim_threads` workers) and sets up the budget.
     pub fn start(config: &Config) -> std::io::Result<Services> {
         Ok(Services {
-            exec: Executor::start(config.sim_threads)?,
+            exec: Executor::start_at(config.sim_threads, config.worker_priority)?,
             memory: MemoryBudget::new(
                 config.max_memory,
                 crate::budget::process_reserve(config.max_memory),

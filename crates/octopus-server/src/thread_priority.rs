@@ -5,8 +5,8 @@
 //! workers, which keep a CPU busy with whoever's heavy work. A light step's latency is
 //! mostly how soon its threads get a CPU when they wake up, so:
 //!
-//! - the workers run at a lower priority ([`WORKER_NICE`]), so that a contended core goes
-//!   to the runtime threads and the clients' own processes;
+//! - the workers run at a lower priority ([`WorkerPriority`], `serve --worker-priority`),
+//!   so that a contended core goes to the runtime threads and the clients' own processes;
 //! - every server thread asks for a short scheduler slice ([`SCHED_SLICE`]). Since Linux
 //!   6.12 the fair scheduler (EEVDF) lets a thread that just got a CPU keep it for its
 //!   slice before a waking thread may take it (by default 0.75 ms × (1 + log2 CPUs), 1.5 ms
@@ -24,23 +24,68 @@
 use std::time::Duration;
 
 /// How much lower than the rest of the server the simulation workers run, as a `nice`
-/// increment of their threads.
+/// increment of their threads, with [`WorkerPriority::Low`].
 pub const WORKER_NICE: i32 = 10;
 
 /// The scheduler slice every server thread asks for: the kernel's shortest. Costs a few
 /// more context switches when threads compete for a CPU, nothing when they do not.
 pub const SCHED_SLICE: Duration = Duration::from_micros(100);
 
-/// For a simulation worker: lowers the calling thread's priority by [`WORKER_NICE`] and
-/// asks for the short slice.
-pub fn simulation_worker() {
-    set_calling_thread(WORKER_NICE, SCHED_SLICE);
+/// What the simulation workers (the heavy work: makes, long steps, batches) yield to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum WorkerPriority {
+    /// `nice` + [`WORKER_NICE`]: on a contended core a normal thread gets about nine tenths
+    /// of it. The default: heavy work still progresses beside other busy processes (a
+    /// learner on the same cores, a build), and so do the tests on a loaded machine.
+    #[default]
+    Low,
+    /// `SCHED_IDLE`: the workers run only on CPU time no normal thread wants, and a waking
+    /// normal thread (a runtime thread with a light step, a client) takes their CPU at
+    /// once instead of after their slice. For a server whose clients compete (hostile ones
+    /// among them): under BENCHMARKS.md's hostile mix it took an honest client's step p99
+    /// from 1.13–1.38 ms to 0.72–0.88 ms. The price: beside any other CPU-bound process,
+    /// heavy work all but stops (a `SCHED_IDLE` thread weighs 3 against a normal one's 1024).
+    Idle,
+    /// The same priority as the rest of the server.
+    Normal,
+}
+
+impl WorkerPriority {
+    /// Its name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            WorkerPriority::Low => "low",
+            WorkerPriority::Idle => "idle",
+            WorkerPriority::Normal => "normal",
+        }
+    }
+}
+
+/// For a simulation worker: lowers the calling thread's priority as `priority` says and
+/// (but for `Idle`) asks for the short slice.
+pub fn simulation_worker(priority: WorkerPriority) {
+    match priority {
+        WorkerPriority::Low => set_calling_thread(Policy::Other, WORKER_NICE, SCHED_SLICE),
+        // NOTE: no slice: the kernel keeps its own for SCHED_IDLE, and a waking normal
+        // thread preempts an idle one whatever its slice.
+        WorkerPriority::Idle => set_calling_thread(Policy::Idle, 0, Duration::ZERO),
+        WorkerPriority::Normal => set_calling_thread(Policy::Other, 0, SCHED_SLICE),
+    }
 }
 
 /// For a thread of the async runtime (`on_thread_start`): keeps its priority, asks for the
 /// short slice.
 pub fn runtime_thread() {
-    set_calling_thread(0, SCHED_SLICE);
+    set_calling_thread(Policy::Other, 0, SCHED_SLICE);
+}
+
+/// The scheduling policies used here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Policy {
+    /// `SCHED_OTHER`, the fair scheduler's normal class.
+    Other,
+    /// `SCHED_IDLE`.
+    Idle,
 }
 
 /// `sched_attr` of `sched_setattr(2)`, its first published size (48 bytes).
@@ -58,9 +103,9 @@ struct SchedAttr {
     period: u64,
 }
 
-/// Raises the calling thread's nice value by `nice` and asks for `slice`.
+/// Puts the calling thread in `policy`, raises its nice value by `nice` and asks for `slice`.
 #[allow(unsafe_code)] // sched_setattr and getpriority have no safe wrapper in libc or nix
-fn set_calling_thread(nice: i32, slice: Duration) {
+fn set_calling_thread(policy: Policy, nice: i32, slice: Duration) {
     #[cfg(target_os = "linux")]
     {
         // SAFETY: plain syscalls on the calling thread's own id; `attr` lives across the
@@ -70,7 +115,10 @@ fn set_calling_thread(nice: i32, slice: Duration) {
             let now = libc::getpriority(libc::PRIO_PROCESS, tid as libc::id_t);
             let attr = SchedAttr {
                 size: std::mem::size_of::<SchedAttr>() as u32,
-                policy: libc::SCHED_OTHER as u32,
+                policy: match policy {
+                    Policy::Other => libc::SCHED_OTHER,
+                    Policy::Idle => libc::SCHED_IDLE,
+                } as u32,
                 flags: 0,
                 nice: now.saturating_add(nice).min(19),
                 priority: 0,
@@ -79,9 +127,14 @@ fn set_calling_thread(nice: i32, slice: Duration) {
                 period: 0,
             };
             let set = libc::syscall(libc::SYS_sched_setattr, tid, &attr as *const SchedAttr, 0);
-            if set != 0 && nice != 0 {
-                // No sched_setattr (a filter refused it): the priority alone still matters.
-                let _ = libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, attr.nice);
+            if set != 0 && (nice != 0 || policy == Policy::Idle) {
+                // No sched_setattr (a filter refused it): a lower priority still matters.
+                let lowest = if policy == Policy::Idle {
+                    19
+                } else {
+                    attr.nice
+                };
+                let _ = libc::setpriority(libc::PRIO_PROCESS, tid as libc::id_t, lowest);
             }
             if set != 0 {
                 tracing::debug!("could not set the scheduler slice of a server thread");
@@ -89,17 +142,17 @@ fn set_calling_thread(nice: i32, slice: Duration) {
         }
     }
     #[cfg(not(target_os = "linux"))]
-    let _ = (nice, slice);
+    let _ = (policy, nice, slice);
 }
 
 #[cfg(all(test, target_os = "linux"))]
 mod tests {
     use super::*;
 
-    /// The calling thread's nice value and scheduler slice in ns (0 where the kernel does
-    /// not report one: before Linux 6.12).
+    /// The calling thread's policy, nice value and scheduler slice in ns (0 where the kernel
+    /// does not report one: before Linux 6.12).
     #[allow(unsafe_code)]
-    fn own_scheduling() -> (i32, u64) {
+    fn own_scheduling() -> (u32, i32, u64) {
         let mut attr = SchedAttr {
             size: std::mem::size_of::<SchedAttr>() as u32,
             policy: 0,
@@ -121,28 +174,45 @@ mod tests {
             )
         };
         assert_eq!(got, 0, "sched_getattr: {}", std::io::Error::last_os_error());
-        (attr.nice, attr.runtime)
+        (attr.policy, attr.nice, attr.runtime)
+    }
+
+    /// Scheduling of a fresh thread before and after `set`.
+    fn on_a_thread(set: impl FnOnce() + Send + 'static) -> ((u32, i32, u64), (u32, i32, u64)) {
+        std::thread::spawn(move || {
+            let before = own_scheduling();
+            set();
+            (before, own_scheduling())
+        })
+        .join()
+        .unwrap()
     }
 
     #[test]
-    fn a_worker_is_niced_a_runtime_thread_is_not_and_both_ask_for_the_short_slice() {
-        let [worker, runtime] = [simulation_worker as fn(), runtime_thread].map(|set| {
-            std::thread::spawn(move || {
-                let before = own_scheduling();
-                set();
-                (before, own_scheduling())
-            })
-            .join()
-            .unwrap()
-        });
-        let ((nice_before, slice_before), (nice, slice)) = worker;
-        assert_eq!(nice, (nice_before + WORKER_NICE).min(19));
-        let ((runtime_nice_before, _), (runtime_nice, runtime_slice)) = runtime;
-        assert_eq!(runtime_nice, runtime_nice_before);
-        // A kernel that reports slices (Linux >= 6.12) must have taken the one asked for.
+    fn workers_yield_as_their_priority_says_runtime_threads_do_not_and_all_ask_for_the_short_slice()
+    {
+        let other = libc::SCHED_OTHER as u32;
+        let cases = [
+            (WorkerPriority::Low, other, WORKER_NICE),
+            (WorkerPriority::Normal, other, 0),
+            (WorkerPriority::Idle, libc::SCHED_IDLE as u32, 0),
+        ];
+        for (priority, policy, raised) in cases {
+            let ((_, nice_before, slice_before), (got_policy, nice, slice)) =
+                on_a_thread(move || simulation_worker(priority));
+            assert_eq!(got_policy, policy, "{}", priority.name());
+            assert_eq!(nice, (nice_before + raised).min(19), "{}", priority.name());
+            // A kernel that reports slices (Linux >= 6.12) must have taken the one asked for
+            // (none for SCHED_IDLE, see `simulation_worker`).
+            if slice_before != 0 && priority != WorkerPriority::Idle {
+                assert_eq!(slice, SCHED_SLICE.as_nanos() as u64, "{}", priority.name());
+            }
+        }
+        let ((_, nice_before, slice_before), (policy, nice, slice)) = on_a_thread(runtime_thread);
+        assert_eq!((policy, nice), (other, nice_before));
         if slice_before != 0 {
             assert_eq!(slice, SCHED_SLICE.as_nanos() as u64);
-            assert_eq!(runtime_slice, SCHED_SLICE.as_nanos() as u64);
         }
+        assert_eq!(WorkerPriority::default(), WorkerPriority::Low);
     }
 }
