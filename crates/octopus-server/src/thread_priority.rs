@@ -43,7 +43,7 @@ pub enum WorkerPriority {
     /// normal thread (a runtime thread with a light step, a client) takes their CPU at
     /// once instead of after their slice. For a server whose clients compete (hostile ones
     /// among them): under BENCHMARKS.md's hostile mix it took an honest client's step p99
-    /// from 1.13–1.38 ms to 0.72–0.88 ms. The price: beside any other CPU-bound process,
+    /// from 1.13–1.46 ms to 0.72–1.05 ms. The price: beside any other CPU-bound process,
     /// heavy work all but stops (a `SCHED_IDLE` thread weighs 3 against a normal one's 1024).
     Idle,
     /// The same priority as the rest of the server.
