@@ -85,6 +85,7 @@ pub const CAPABILITIES: &[&str] = &[
     "encoding",
     "same_step_autoreset",
     "partial_reset",
+    "schedule",
 ];
 
 /// The capability a server started with `--record-dir` adds to [`CAPABILITIES`]
