@@ -380,8 +380,11 @@ class Bystander:
         self.seen += [step(self.conn)["observation"], step(self.conn)["observation"]]
         assert self.seen == self.expected, "a concurrent session's results changed"
         self.conn.close()
-        with srv.raw() as fresh:  # and the server takes new connections
-            ok(fresh.request({"type": "hello", "data": {"protocol": 1}}), "hello")
+        # And the server takes new connections. The slot just closed frees when the server's
+        # handler notices the close, which on a loaded machine can come after the next
+        # connect (it once answered `busy` under --max-connections 2): wait for it.
+        with connect_when_free(srv):
+            pass
 
 
 # --------------------------------------------------------------------------- the line cases
@@ -488,12 +491,12 @@ def test_a_client_that_sends_nothing_times_out(start_server) -> None:
 
 
 def connect_when_free(srv: Server) -> RawConn:
-    """A new connection that `hello` has answered, retrying `busy` for up to 20 s.
+    """A new connection that `hello` has answered, retrying `busy` for up to 60 s.
 
     A slot frees when the server's handler notices that its client has gone, which happens
     shortly after the close, not at once: a test that closes one connection and opens the next
     under a tight limit must allow for that. A leaked slot stays busy past the deadline."""
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 60
     while True:
         conn = srv.raw()
         reply = conn.request({"type": "hello", "data": {"protocol": 1}})
