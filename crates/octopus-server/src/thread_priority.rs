@@ -50,17 +50,6 @@ pub enum WorkerPriority {
     Normal,
 }
 
-impl WorkerPriority {
-    /// Its name on the command line.
-    pub fn name(self) -> &'static str {
-        match self {
-            WorkerPriority::Low => "low",
-            WorkerPriority::Idle => "idle",
-            WorkerPriority::Normal => "normal",
-        }
-    }
-}
-
 /// For a simulation worker: lowers the calling thread's priority as `priority` says and
 /// (but for `Idle`) asks for the short slice.
 pub fn simulation_worker(priority: WorkerPriority) {
@@ -200,12 +189,12 @@ mod tests {
         for (priority, policy, raised) in cases {
             let ((_, nice_before, slice_before), (got_policy, nice, slice)) =
                 on_a_thread(move || simulation_worker(priority));
-            assert_eq!(got_policy, policy, "{}", priority.name());
-            assert_eq!(nice, (nice_before + raised).min(19), "{}", priority.name());
+            assert_eq!(got_policy, policy, "{priority:?}");
+            assert_eq!(nice, (nice_before + raised).min(19), "{priority:?}");
             // A kernel that reports slices (Linux >= 6.12) must have taken the one asked for
             // (none for SCHED_IDLE, see `simulation_worker`).
             if slice_before != 0 && priority != WorkerPriority::Idle {
-                assert_eq!(slice, SCHED_SLICE.as_nanos() as u64, "{}", priority.name());
+                assert_eq!(slice, SCHED_SLICE.as_nanos() as u64, "{priority:?}");
             }
         }
         let ((_, nice_before, slice_before), (policy, nice, slice)) = on_a_thread(runtime_thread);

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{err_code, half_action, ok_data, Client, TestServer};
+use common::{err_code, half_action, make, ok_data, Client, TestServer};
 use octopus_server::limits::MAX_LINE_BYTES;
 use octopus_server::Config;
 use serde_json::{json, Value};
@@ -16,11 +16,6 @@ async fn assert_alive(c: &mut Client) {
         .await;
     assert_eq!(r["id"], "alive");
     ok_data(&r, "hello");
-}
-
-async fn make(c: &mut Client, data: Value) -> Value {
-    let r = c.request(json!({"type": "make", "data": data})).await;
-    ok_data(&r, "make")["spec"].clone()
 }
 
 #[tokio::test]

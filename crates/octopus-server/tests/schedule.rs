@@ -3,9 +3,9 @@
 
 mod common;
 
-use common::{err_code, ok_data, Client, TestServer};
+use common::{err_code, make, ok_data, TestServer};
 use octopus_sim::{Env, ResetOptions, Scene, Schedule};
-use serde_json::{json, Value};
+use serde_json::json;
 
 /// The actions both sides step with: every muscle of every compartment, varying.
 fn action(n: usize, k: usize) -> Vec<f64> {
@@ -22,11 +22,6 @@ fn local(scene: &str, schedule: Schedule, seed: u64) -> Env {
     env.reset(Some(seed), &ResetOptions::default())
         .expect("reset");
     env
-}
-
-async fn make(c: &mut Client, data: Value) -> Value {
-    let r = c.request(json!({"type": "make", "data": data})).await;
-    ok_data(&r, "make")["spec"].clone()
 }
 
 #[tokio::test]

@@ -172,6 +172,14 @@ pub fn ok_data<'a>(reply: &'a Value, ty: &str) -> &'a Value {
     &reply["data"]
 }
 
+/// Sends `make` with `data` and returns the spec of its success reply.
+pub async fn make(c: &mut Client, data: Value) -> Value {
+    let r = c
+        .request(serde_json::json!({"type": "make", "data": data}))
+        .await;
+    ok_data(&r, "make")["spec"].clone()
+}
+
 /// Asserts `reply` is an error with `code` and returns the message.
 pub fn err_code<'a>(reply: &'a Value, code: &str) -> &'a str {
     assert_eq!(reply["error"]["code"], code, "expected {code}, got {reply}");

@@ -40,11 +40,6 @@ impl Schedule {
         }
     }
 
-    /// The schedule of this name, if there is one.
-    pub fn from_name(name: &str) -> Option<Schedule> {
-        Schedule::ALL.into_iter().find(|s| s.name() == name)
-    }
-
     /// Its method.
     pub fn method(self) -> IntegratorKind {
         match self {
@@ -128,11 +123,10 @@ mod tests {
     #[test]
     fn names_read_back_and_are_the_wire_names() {
         for s in Schedule::ALL {
-            assert_eq!(Schedule::from_name(s.name()), Some(s));
             let wire = serde_json::to_string(&s).unwrap();
             assert_eq!(wire, format!("\"{}\"", s.name()));
             assert_eq!(serde_json::from_str::<Schedule>(&wire).unwrap(), s);
         }
-        assert_eq!(Schedule::from_name("symplectic_euler"), None);
+        assert!(serde_json::from_str::<Schedule>("\"symplectic_euler\"").is_err());
     }
 }
