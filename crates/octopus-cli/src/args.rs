@@ -15,6 +15,7 @@ use octopus_server::limits::{
     DEFAULT_MAX_FOOD, DEFAULT_MAX_STEP_SECONDS, DEFAULT_MAX_TARGETS, DEFAULT_MAX_UNAUTHENTICATED,
     DEFAULT_PORT, DEFAULT_SHUTDOWN_GRACE_S, DEFAULT_WRITE_TIMEOUT_S, TOKEN_ENV,
 };
+use octopus_server::reply_spin::{DEFAULT_REPLY_SPIN, MAX_REPLY_SPIN};
 use octopus_server::thread_priority::WorkerPriority;
 use octopus_server::Config;
 use octopus_sim::Variant;
@@ -318,6 +319,13 @@ pub struct ServeArgs {
     #[arg(long, value_enum, default_value = "low")]
     pub worker_priority: WorkerPriorityArg,
 
+    /// Microseconds a connection whose client answers fast polls for the next request after
+    /// a reply, instead of sleeping at once (one connection at a time, only while no
+    /// simulation work runs; 0: never) [max: 1000].
+    #[arg(long, default_value_t = DEFAULT_REPLY_SPIN.as_micros() as u64,
+          value_parser = clap::value_parser!(u64).range(0..=MAX_REPLY_SPIN.as_micros() as u64))]
+    pub reply_spin_us: u64,
+
     /// Access token clients must send in `hello` before anything else.
     /// Required to bind an address other than loopback.
     #[arg(long, env = TOKEN_ENV, hide_env_values = true)]
@@ -490,6 +498,7 @@ impl ServeArgs {
             max_batch: self.max_batch,
             sim_threads: self.sim_threads.unwrap_or_else(default_sim_threads),
             worker_priority: self.worker_priority.into(),
+            reply_spin: Duration::from_micros(self.reply_spin_us),
             max_memory,
             max_session_memory: self
                 .max_session_memory
@@ -650,6 +659,16 @@ mod tests {
             assert_eq!(config.worker_priority, want, "{arg}");
         }
         assert!(Cli::try_parse_from(["octopus", "serve", "--worker-priority", "high"]).is_err());
+    }
+
+    #[test]
+    fn reply_spin_defaults_to_100_us_takes_0_and_refuses_more_than_a_millisecond() {
+        let spin = |args: &[&str]| serve(args).config().unwrap().reply_spin;
+        assert_eq!(spin(&[]), Duration::from_micros(100));
+        assert_eq!(spin(&["--reply-spin-us", "0"]), Duration::ZERO);
+        assert_eq!(spin(&["--reply-spin-us", "1000"]), Duration::from_millis(1));
+        let over = Cli::try_parse_from(["octopus", "serve", "--reply-spin-us", "1001"]);
+        assert!(over.is_err(), "more than a millisecond is refused");
     }
 
     #[test]

@@ -7,8 +7,11 @@
 //! because a peer that never sends `\n` would otherwise grow the buffer
 //! without bound.
 
+use crate::reply_spin::SpinGate;
 use bytes::{Buf, BytesMut};
 use std::io;
+use std::sync::Arc;
+use std::time::Instant;
 use tokio::io::{AsyncReadExt, AsyncWriteExt, BufWriter};
 use tokio::net::TcpStream;
 
@@ -55,6 +58,19 @@ pub struct Connection {
     /// long line arriving in many reads is scanned once, not once per read.
     searched: usize,
     max_line: usize,
+    /// Set by [`Connection::spin_for_replies`]: poll for the next request after a reply.
+    spin: Option<Arc<SpinGate>>,
+    /// When the last reply was flushed: a hot connection polls until a window after it.
+    replied_at: Option<Instant>,
+    /// Whether the last request came within the spin window of the reply before it.
+    hot: bool,
+}
+
+/// What a poll of the socket found (see [`Connection::spin_read`]).
+enum Polled {
+    Bytes,
+    Closed,
+    Nothing,
 }
 
 impl Connection {
@@ -74,7 +90,16 @@ impl Connection {
             buffer: BytesMut::with_capacity(8 * 1024),
             searched: 0,
             max_line,
+            spin: None,
+            replied_at: None,
+            hot: true,
         }
+    }
+
+    /// From now on, after each reply, polls the socket for the next request for up to the
+    /// gate's window when the gate allows it (see [`crate::reply_spin`]).
+    pub fn spin_for_replies(&mut self, gate: Arc<SpinGate>) {
+        self.spin = Some(gate);
     }
 
     /// Reads the next line without its `\n` (and without a `\r` right before
@@ -88,12 +113,68 @@ impl Connection {
             if let Some(line) = self.parse_line()? {
                 return Ok(Some(line));
             }
-            if 0 == self.stream.read_buf(&mut self.buffer).await? {
+            let closed = match self.spin_read().await? {
+                Polled::Bytes => continue,
+                Polled::Closed => true,
+                Polled::Nothing => 0 == self.stream.read_buf(&mut self.buffer).await?,
+            };
+            if closed {
                 if !self.buffer.is_empty() {
                     tracing::debug!(bytes = self.buffer.len(), "peer closed with a partial line");
                 }
                 return Ok(None);
             }
+            if let (Some(gate), Some(replied)) = (&self.spin, self.replied_at) {
+                // NOTE: twice the window: what is measured here includes this thread's own
+                // wake-up (30–80 µs on the 2-core guests), which the spin is there to save.
+                self.hot = replied.elapsed() <= 2 * gate.window();
+            }
+        }
+    }
+
+    /// Polls the socket for what the client sends until the spin window after the last
+    /// reply ends, if this connection is hot and the gate gives it the turn.
+    ///
+    /// NOTE: a plain non-blocking `recv` on the socket, not tokio's `try_read`: that one
+    /// answers from the readiness the runtime last saw, which is only updated when a runtime
+    /// thread polls for events, so it would not see the request arrive. Between polls the
+    /// task yields: the runtime thread then runs its other tasks and polls for their events
+    /// (with a zero timeout), so a spin holds up no other connection.
+    async fn spin_read(&mut self) -> io::Result<Polled> {
+        let (Some(gate), Some(replied)) = (self.spin.clone(), self.replied_at) else {
+            return Ok(Polled::Nothing);
+        };
+        let until = replied + gate.window();
+        if !self.hot || Instant::now() >= until {
+            return Ok(Polled::Nothing);
+        }
+        let Some(_turn) = gate.enter() else {
+            return Ok(Polled::Nothing);
+        };
+        let mut chunk = [0u8; 4096];
+        loop {
+            let read = {
+                let socket = socket2::SockRef::from(self.stream.get_ref());
+                io::Read::read(&mut &*socket, &mut chunk)
+            };
+            match read {
+                Ok(0) => return Ok(Polled::Closed),
+                Ok(n) => {
+                    self.buffer.extend_from_slice(&chunk[..n]);
+                    gate.note_caught();
+                    return Ok(Polled::Bytes);
+                }
+                Err(e) if e.kind() == io::ErrorKind::WouldBlock => {}
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+            if Instant::now() >= until {
+                // Missed: the client is slower than the window; wait the usual way and
+                // spin again only once a request comes within the window.
+                self.hot = false;
+                return Ok(Polled::Nothing);
+            }
+            tokio::task::yield_now().await;
         }
     }
 
@@ -178,7 +259,9 @@ impl Connection {
             tokio::task::yield_now().await;
         }
         self.stream.write_all(rest).await?;
-        self.stream.flush().await
+        self.stream.flush().await?;
+        self.replied_at = Some(Instant::now());
+        Ok(())
     }
 
     /// The socket, for per-connection TCP options (the legacy port's quick ACKs).
@@ -272,5 +355,113 @@ mod tests {
             );
         }
         writer.await.unwrap();
+    }
+
+    /// A server end that spins for its client (the longest window, so that a loaded machine
+    /// still lets the client answer within it now and then), and the client's end as a
+    /// blocking socket for a thread of its own: a spin holds its runtime thread, so a
+    /// client on the same runtime could be kept from its reply for the whole window.
+    async fn spinning_pair() -> (
+        Connection,
+        std::net::TcpStream,
+        Arc<SpinGate>,
+        crate::exec::Executor,
+    ) {
+        let exec = crate::exec::Executor::start(1).unwrap();
+        let gate = Arc::new(SpinGate::new(
+            crate::reply_spin::MAX_REPLY_SPIN,
+            exec.clone(),
+        ));
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let client = std::net::TcpStream::connect(addr).unwrap();
+        client.set_nodelay(true).unwrap();
+        let mut server = Connection::new(listener.accept().await.unwrap().0, 1024);
+        server.spin_for_replies(gate.clone());
+        (server, client, gate, exec)
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_spinning_connection_reads_every_request_whole_and_catches_fast_ones() {
+        use std::io::{BufRead, Write};
+        let (mut server, client, gate, exec) = spinning_pair().await;
+        const ROUNDS: usize = 300;
+        let peer = std::thread::spawn(move || {
+            let mut reader = std::io::BufReader::new(client.try_clone().unwrap());
+            let mut writer = client;
+            for k in 0..ROUNDS {
+                let request = format!("{{\"id\":{k},\"pad\":\"{}\"}}\n", "x".repeat(k % 50));
+                if k % 3 == 1 {
+                    // In two writes: the spin may see the first half alone and must wait
+                    // for the rest of the line.
+                    let (head, tail) = request.as_bytes().split_at(request.len() / 2);
+                    writer.write_all(head).unwrap();
+                    std::thread::yield_now();
+                    writer.write_all(tail).unwrap();
+                } else {
+                    writer.write_all(request.as_bytes()).unwrap();
+                }
+                let mut reply = String::new();
+                reader.read_line(&mut reply).unwrap();
+                assert_eq!(reply, request, "round {k}");
+            }
+        });
+        let mut echoed = 0;
+        while let Some(line) = server.read_line().await.unwrap() {
+            server.write_line(line.into_bytes()).await.unwrap();
+            echoed += 1;
+        }
+        peer.join().unwrap();
+        assert_eq!(echoed, ROUNDS);
+        // Progress, not timing: over 300 immediate round trips with a 1 ms window at least
+        // one request must have come while the server end polled for it.
+        assert!(gate.caught() > 0, "no request was caught by the spin");
+        exec.stop();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_client_that_closes_during_the_spin_ends_the_connection() {
+        use std::io::{BufRead, Write};
+        let (mut server, mut client, _gate, exec) = spinning_pair().await;
+        client.write_all(b"{\"id\":1}\n").unwrap();
+        assert_eq!(
+            server.read_line().await.unwrap().as_deref(),
+            Some("{\"id\":1}")
+        );
+        server.write_line(b"ok".to_vec()).await.unwrap();
+        let peer = std::thread::spawn(move || {
+            let mut reply = String::new();
+            std::io::BufReader::new(&client)
+                .read_line(&mut reply)
+                .unwrap();
+            assert_eq!(reply, "ok\n");
+            drop(client);
+        });
+        let end = tokio::time::timeout(std::time::Duration::from_secs(120), server.read_line())
+            .await
+            .expect("the server end noticed the close");
+        assert!(matches!(end, Ok(None)), "end of stream, got {end:?}");
+        peer.join().unwrap();
+        exec.stop();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_zero_window_never_spins() {
+        let exec = crate::exec::Executor::start(1).unwrap();
+        let gate = Arc::new(SpinGate::new(std::time::Duration::ZERO, exec.clone()));
+        let (mut server, mut client) = pair(1024).await;
+        server.spin_for_replies(gate.clone());
+        for k in 0..50 {
+            client
+                .write_line(format!("{k}").into_bytes())
+                .await
+                .unwrap();
+            let got = server.read_line().await.unwrap().expect("a line");
+            assert_eq!(got, format!("{k}"));
+            server.write_line(b"ok".to_vec()).await.unwrap();
+            client.read_line().await.unwrap().expect("ok");
+        }
+        assert_eq!(gate.caught(), 0, "a zero window must never spin");
+        exec.stop();
     }
 }

@@ -417,6 +417,15 @@ impl Drop for CancelOnDrop {
 }
 
 impl Executor {
+    /// Whether no simulation work runs or waits: every CPU slot is free, nothing is queued
+    /// and no light slice runs beside the queue (see [`crate::reply_spin`]).
+    pub fn is_idle(&self) -> bool {
+        let state = self.shared.lock();
+        state.free_slots == self.shared.slots
+            && state.free_beside == self.shared.slots
+            && !state.has_waiting()
+    }
+
     /// Starts `threads` workers (at least one) sharing as many CPU slots, at the default
     /// [`WorkerPriority`](crate::thread_priority::WorkerPriority).
     pub fn start(threads: usize) -> std::io::Result<Executor> {

@@ -59,6 +59,7 @@ pub mod limits;
 pub mod listen;
 pub mod preauth;
 pub mod record;
+pub mod reply_spin;
 pub mod server;
 pub mod session;
 pub mod shutdown;

@@ -208,6 +208,11 @@ pub struct Config {
     pub sim_threads: usize,
     /// What those workers yield to (default: [`WorkerPriority::Low`](crate::thread_priority::WorkerPriority)).
     pub worker_priority: crate::thread_priority::WorkerPriority,
+    /// How long after a reply a connection whose client answers fast polls for the next
+    /// request before it sleeps; zero never polls (default:
+    /// [`DEFAULT_REPLY_SPIN`](crate::reply_spin::DEFAULT_REPLY_SPIN), at most
+    /// [`MAX_REPLY_SPIN`](crate::reply_spin::MAX_REPLY_SPIN); see [`crate::reply_spin`]).
+    pub reply_spin: Duration,
     /// Directory where every episode of every session is recorded (default:
     /// none, nothing is recorded). Sessions may opt out with `make`'s
     /// `"record": false`.
@@ -251,6 +256,7 @@ impl Default for Config {
             max_batch: DEFAULT_MAX_BATCH,
             sim_threads: default_sim_threads(),
             worker_priority: crate::thread_priority::WorkerPriority::default(),
+            reply_spin: crate::reply_spin::DEFAULT_REPLY_SPIN,
             record_dir: None,
             max_memory: crate::budget::default_max_memory(),
             max_session_memory: crate::budget::default_max_session_memory(
@@ -290,6 +296,13 @@ impl Config {
         }
         if self.max_batch == 0 {
             return Err("max_batch must be at least 1".to_string());
+        }
+        if self.reply_spin > crate::reply_spin::MAX_REPLY_SPIN {
+            return Err(format!(
+                "reply_spin must be at most {} µs, got {} µs",
+                crate::reply_spin::MAX_REPLY_SPIN.as_micros(),
+                self.reply_spin.as_micros()
+            ));
         }
         if self.sim_threads == 0 {
             return Err("sim_threads must be at least 1".to_string());

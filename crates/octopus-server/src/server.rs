@@ -471,6 +471,8 @@ impl Handler {
         ) {
             Some(sim) => {
                 self.sim = Some(sim);
+                self.connection
+                    .spin_for_replies(self.shared.services.spin.clone());
                 true
             }
             None => {

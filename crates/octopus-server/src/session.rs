@@ -144,13 +144,20 @@ pub struct Services {
     pub exec: Executor,
     /// The server-wide memory budget.
     pub memory: Arc<MemoryBudget>,
+    /// Which connection may poll for its client's next request (see [`crate::reply_spin`]).
+    pub spin: Arc<crate::reply_spin::SpinGate>,
 }
 
 impl Services {
     /// Starts the executor (`config.sim_threads` workers) and sets up the budget.
     pub fn start(config: &Config) -> std::io::Result<Services> {
+        let exec = Executor::start_at(config.sim_threads, config.worker_priority)?;
         Ok(Services {
-            exec: Executor::start_at(config.sim_threads, config.worker_priority)?,
+            spin: Arc::new(crate::reply_spin::SpinGate::new(
+                config.reply_spin,
+                exec.clone(),
+            )),
+            exec,
             memory: MemoryBudget::new(
                 config.max_memory,
                 crate::budget::process_reserve(config.max_memory),
@@ -164,13 +171,14 @@ impl Services {
     /// Process-wide services for a configuration's thread count and budgets, started on
     /// first use: for embedders and tests that open sessions without a server.
     pub fn shared(config: &Config) -> std::io::Result<Services> {
-        type Key = (usize, u64, u64, usize);
+        type Key = (usize, u64, u64, usize, std::time::Duration);
         static ALL: OnceLock<Mutex<HashMap<Key, Services>>> = OnceLock::new();
         let key = (
             config.sim_threads,
             config.max_memory,
             config.max_session_memory,
             config.max_connections,
+            config.reply_spin,
         );
         let mut all = ALL
             .get_or_init(Default::default)
