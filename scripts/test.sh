@@ -39,9 +39,9 @@ fi
 # SB3 in tests/test_vector_env.py and crates/octopus-server/tests/batch.rs).
 # `ray` (20-35 s to install here, 250 MB, no CUDA) runs tests/test_ray.py: the vector env over Ray
 # actors and sharded evaluation, on a local Ray instance the test starts (docs/SCALING.md).
-extras="gym,video,test,ray"
+extras="gym,video,test,ray,fast"
 if [ "${OCTOPUS_TEST_SB3:-0}" != 0 ]; then
-  extras="gym,sb3,video,test,ray"
+  extras="gym,sb3,video,test,ray,fast"
 fi
 .venv/bin/python -m pip install --quiet -e "clients/python[$extras]"
 

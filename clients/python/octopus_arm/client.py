@@ -50,7 +50,7 @@ try:
 except ImportError:  # pragma: no cover - exercised by the stdlib fallback tests
     _np = None  # type: ignore[assignment]
 
-try:  # optional: a faster JSON parser for the replies, used when installed
+try:  # optional (the `fast` extra): a faster JSON for requests and replies, used when installed
     import orjson as _orjson
 except ImportError:  # pragma: no cover - depends on the environment
     _orjson = None  # type: ignore[assignment]
@@ -169,6 +169,29 @@ _encode = json.JSONEncoder(
     default=_json_default,
 ).encode
 _decode = _orjson.loads if _orjson is not None else json.loads
+
+
+def _encode_line(msg: Mapping[str, Any]) -> bytes:
+    """``msg`` as one request line (UTF-8 JSON and a ``\n``).
+
+    With orjson installed it writes the line (a step of 36 numbers: about 1 µs against the
+    standard library's 20 µs). The two give the same numbers (both write the shortest text
+    that reads back as the same double) and the same values for numpy arrays and scalars
+    (both through ``_json_default``), but orjson writes NaN and infinity as ``null`` where
+    the standard library refuses them, and refuses what it cannot encode (integer keys,
+    integers past 64 bits) where the standard library may not: so any line with a ``null``
+    in it, and anything orjson refuses, is written by the standard library instead, with
+    its errors.
+    """
+    if _orjson is not None:
+        try:
+            line = _orjson.dumps(msg, default=_json_default, option=_orjson.OPT_APPEND_NEWLINE)
+        except TypeError:  # orjson.JSONEncodeError is a TypeError
+            pass
+        else:
+            if b"null" not in line:
+                return line
+    return (_encode(msg) + "\n").encode()
 
 
 def decode_numbers(value: Any, encoding: str, rows: Optional[int] = None) -> Any:
@@ -533,7 +556,7 @@ class Client:
             else:
                 msg = {"id": rid, "type": command, "data": data}
             try:
-                line = (_encode(msg) + "\n").encode()
+                line = _encode_line(msg)
             except ValueError as exc:
                 # The stdlib says "Out of range float values are not JSON compliant":
                 # name the element instead.
