@@ -358,6 +358,12 @@ pub struct ServeArgs {
     #[arg(long, value_enum, default_value = "auto", requires = "legacy_port")]
     pub legacy_decimal: DecimalArg,
 
+    /// Named integration schedule for the legacy scene, e.g. `symplectic_euler_75` (as
+    /// accurate as the 2006 RK4 on the legacy scenes, with 75 force evaluations per action
+    /// instead of 100) [default: the scene's own integrator].
+    #[arg(long, value_name = "SCHEDULE", value_parser = parse_schedule, requires = "legacy_port")]
+    pub legacy_schedule: Option<octopus_sim::Schedule>,
+
     /// Seed of each legacy connection's first episode (later STARTs draw the
     /// next episodes of it).
     #[arg(long, default_value_t = 0, requires = "legacy_port")]
@@ -540,10 +546,25 @@ impl ServeArgs {
                 seed: self.legacy_seed,
                 log_dir: self.legacy_log_dir.clone(),
                 decimal: self.legacy_decimal.into(),
+                schedule: self.legacy_schedule,
             };
             (port, config)
         })
     }
+}
+
+/// A schedule by its name (`rk4_25`, `symplectic_euler_75`).
+fn parse_schedule(name: &str) -> Result<octopus_sim::Schedule, String> {
+    octopus_sim::Schedule::ALL
+        .into_iter()
+        .find(|s| s.name() == name)
+        .ok_or_else(|| {
+            let known: Vec<_> = octopus_sim::Schedule::ALL
+                .iter()
+                .map(|s| s.name())
+                .collect();
+            format!("unknown schedule {name:?}; known: {}", known.join(", "))
+        })
 }
 
 /// The scene name a `--scene`-like argument stands for, registering its file first when it
@@ -659,6 +680,34 @@ mod tests {
             assert_eq!(config.worker_priority, want, "{arg}");
         }
         assert!(Cli::try_parse_from(["octopus", "serve", "--worker-priority", "high"]).is_err());
+    }
+
+    #[test]
+    fn legacy_schedule_takes_a_schedule_name_and_refuses_others() {
+        let with = |args: &[&str]| {
+            let a = serve(&[&["--legacy-port", "0"], args].concat());
+            let config = a.config().unwrap();
+            a.legacy(&config).unwrap().1.schedule
+        };
+        assert_eq!(with(&[]), None);
+        assert_eq!(
+            with(&["--legacy-schedule", "symplectic_euler_75"]),
+            Some(octopus_sim::Schedule::SymplecticEuler75)
+        );
+        assert_eq!(
+            with(&["--legacy-schedule", "rk4_25"]),
+            Some(octopus_sim::Schedule::Rk4x25)
+        );
+        let err = Cli::try_parse_from([
+            "octopus",
+            "serve",
+            "--legacy-port",
+            "0",
+            "--legacy-schedule",
+            "euler_3",
+        ])
+        .expect_err("unknown name");
+        assert!(err.to_string().contains("symplectic_euler_75"), "{err}");
     }
 
     #[test]

@@ -523,3 +523,53 @@ async fn reward_logs_honour_the_disk_quota_shared_with_recordings() {
     s.stop.send(()).unwrap();
     s.task.await.unwrap().unwrap();
 }
+
+#[tokio::test]
+async fn a_legacy_schedule_steps_legacy_agents_as_make_with_that_schedule_does() {
+    let legacy = LegacyConfig {
+        schedule: Some(octopus_sim::Schedule::SymplecticEuler75),
+        ..LegacyConfig::default()
+    };
+    let s = start_with(Config::default(), legacy).await;
+    let mut agent = Agent::connect(s.legacy).await;
+    let mut json = common::Client::connect(s.json).await;
+    ok_data(
+        &json
+            .request(json!({"type": "make", "data": {
+                "scene": "legacy-food", "schedule": "symplectic_euler_75"}}))
+            .await,
+        "make",
+    );
+    let reset = json
+        .request(json!({"type": "reset", "data": {"seed": 0}}))
+        .await;
+    same_bits(
+        &agent.start().await,
+        &floats(&ok_data(&reset, "reset")["observation"]),
+        "START vs reset",
+    );
+    // The default schedule, beside them, must come out different, or the check above
+    // would hold whatever the legacy port integrates with.
+    let (mut rk4, _) = json_session(s.json).await;
+    let mut differs = false;
+    for k in 0..20 {
+        let a = action(k);
+        let (_, _, obs) = agent.step(&a).await;
+        same_bits(&obs, &json_step(&mut json, &a).await, &format!("step {k}"));
+        let default = json_step(&mut rk4, &a).await;
+        differs |= obs
+            .iter()
+            .zip(&default)
+            .any(|(x, y)| x.to_bits() != y.to_bits());
+    }
+    assert!(
+        differs,
+        "symplectic Euler 75 gave the default RK4's trajectory"
+    );
+    let _ = s.stop.send(());
+    tokio::time::timeout(REPLY_TIMEOUT, s.task)
+        .await
+        .expect("server stops")
+        .expect("no panic")
+        .expect("no error");
+}

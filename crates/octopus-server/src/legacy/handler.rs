@@ -167,11 +167,11 @@ impl Handler {
 
     /// Builds the connection's environment on its simulation thread.
     async fn make_env(&self, sim: &SimHandle) -> Result<Task, ProtoError> {
-        let name = self.legacy.scene.clone();
-        let scenes = self.config.scenes.clone();
+        let legacy = self.legacy.clone();
+        let config = self.config.clone();
         sim.call(move |session| {
-            let scene = scenes
-                .get(&name)
+            let scene = legacy
+                .scene(&config)
                 .map_err(|e| ProtoError::internal(format!("legacy scene: {e}")))?;
             let env =
                 Env::new(scene).map_err(|e| ProtoError::internal(format!("legacy scene: {e}")))?;

@@ -43,6 +43,10 @@ pub struct LegacyConfig {
     /// How a comma in an action value is read (default: [`Decimal::Auto`],
     /// en_US as in 2006 and a decimal comma where en_US refuses the line).
     pub decimal: parse::Decimal,
+    /// A named integration schedule for the scene (`--legacy-schedule`; `None`, the default:
+    /// the scene's own integrator, RK4 25 × 0.2 for the built-ins as in 2006). A 2006 agent
+    /// cannot send protocol v1's `make` with a `schedule`, so the operator picks it here.
+    pub schedule: Option<octopus_sim::Schedule>,
 }
 
 impl Default for LegacyConfig {
@@ -52,6 +56,7 @@ impl Default for LegacyConfig {
             seed: 0,
             log_dir: None,
             decimal: parse::Decimal::default(),
+            schedule: None,
         }
     }
 }
@@ -61,10 +66,7 @@ impl LegacyConfig {
     /// server's limits, so a typo fails at startup instead of on every
     /// connection.
     pub fn validate(&self, config: &Config) -> Result<(), String> {
-        let scene = config
-            .scenes
-            .get(&self.scene)
-            .map_err(|e| format!("legacy scene {:?} is not available: {e}", self.scene))?;
+        let scene = self.scene(config)?;
         if scene.compartments() > config.max_compartments {
             return Err(format!(
                 "legacy scene {:?} has {} compartments, over the limit of {}",
@@ -82,6 +84,24 @@ impl LegacyConfig {
             }
         }
         Ok(())
+    }
+
+    /// The scene every legacy connection steps: the named one, with the schedule applied.
+    pub fn scene(&self, config: &Config) -> Result<octopus_sim::Scene, String> {
+        let mut scene = config
+            .scenes
+            .get(&self.scene)
+            .map_err(|e| format!("legacy scene {:?} is not available: {e}", self.scene))?;
+        if let Some(schedule) = self.schedule {
+            scene.integrator = schedule.applied_to(&scene.integrator);
+            scene.validate().map_err(|e| {
+                format!(
+                    "legacy scene {:?} is invalid with schedule {schedule}: {e}",
+                    self.scene
+                )
+            })?;
+        }
+        Ok(scene)
     }
 }
 
