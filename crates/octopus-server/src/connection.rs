@@ -385,11 +385,17 @@ mod tests {
     async fn a_spinning_connection_reads_every_request_whole_and_catches_fast_ones() {
         use std::io::{BufRead, Write};
         let (mut server, client, gate, exec) = spinning_pair().await;
+        // At least this many round trips, then on until the spin has caught a request (on a
+        // loaded machine the client may miss the window many times in a row), for at most
+        // the deadline: progress, not timing.
         const ROUNDS: usize = 300;
+        let deadline = Instant::now() + std::time::Duration::from_secs(120);
+        let peer_gate = gate.clone();
         let peer = std::thread::spawn(move || {
             let mut reader = std::io::BufReader::new(client.try_clone().unwrap());
             let mut writer = client;
-            for k in 0..ROUNDS {
+            let mut k = 0;
+            while k < ROUNDS || (peer_gate.caught() == 0 && Instant::now() < deadline) {
                 let request = format!("{{\"id\":{k},\"pad\":\"{}\"}}\n", "x".repeat(k % 50));
                 if k % 3 == 1 {
                     // In two writes: the spin may see the first half alone and must wait
@@ -404,18 +410,21 @@ mod tests {
                 let mut reply = String::new();
                 reader.read_line(&mut reply).unwrap();
                 assert_eq!(reply, request, "round {k}");
+                k += 1;
             }
+            k
         });
         let mut echoed = 0;
         while let Some(line) = server.read_line().await.unwrap() {
             server.write_line(line.into_bytes()).await.unwrap();
             echoed += 1;
         }
-        peer.join().unwrap();
-        assert_eq!(echoed, ROUNDS);
-        // Progress, not timing: over 300 immediate round trips with a 1 ms window at least
-        // one request must have come while the server end polled for it.
-        assert!(gate.caught() > 0, "no request was caught by the spin");
+        let sent = peer.join().unwrap();
+        assert_eq!(echoed, sent, "every request echoed once");
+        assert!(
+            gate.caught() > 0,
+            "no request was caught by the spin in {sent} round trips"
+        );
         exec.stop();
     }
 
