@@ -320,7 +320,7 @@ pub struct ServeArgs {
     pub worker_priority: WorkerPriorityArg,
 
     /// Microseconds a connection whose client answers fast polls for the next request after
-    /// a reply, instead of sleeping at once (one connection at a time, only while no
+    /// a reply, instead of sleeping at once (only while its session is the only one and no
     /// simulation work runs; 0: never) [max: 1000].
     #[arg(long, default_value_t = DEFAULT_REPLY_SPIN.as_micros() as u64,
           value_parser = clap::value_parser!(u64).range(0..=MAX_REPLY_SPIN.as_micros() as u64))]

@@ -9,16 +9,24 @@
 //! connection polls its socket (`recv`, non-blocking) for up to [`SpinGate::window`] before
 //! it waits the usual way, as the Python client does on its side for the reply.
 //!
-//! Spinning burns a CPU, so it is bounded three ways: at most one connection of the server
-//! spins at a time; only while the executor is idle (no simulation work running or waiting,
-//! so the CPU would otherwise halt); and a connection spins only while it is *hot*, i.e. its
-//! last request came within the window of the reply before it. A client that takes longer
-//! (a learner updating its network, a loaded machine) costs no spinning after the first miss;
-//! one that keeps the connection hot costs at most the window per request, on one runtime
-//! thread, and only while nobody else has simulation work.
+//! Spinning burns a CPU, so it is bounded four ways: only while the connection's session is
+//! the server's only one; at most one connection spins at a time; only while the executor is
+//! idle (no simulation work running or waiting, so the CPU would otherwise halt); and a
+//! connection spins only while it is *hot*, i.e. its last request came within the window of
+//! the reply before it. A client that takes longer (a learner updating its network, a loaded
+//! machine) costs no spinning after the first miss; one that keeps the connection hot costs at
+//! most the window per request, on one runtime thread.
+//!
+//! NOTE: only with one session, because on a 2-core machine the spinning thread takes a core
+//! from whatever else wants one. Two honest clients in one asyncio process (the alone phase of
+//! `scripts/load.py --mode hostile`) made 73,000–90,000 steps in 15 s with any connection
+//! allowed to spin against 131,000–140,000 without spinning, p99 0.68–0.83 ms against 0.45 ms:
+//! the spinner kept the CPU from the client that was to send the next request. One agent on
+//! one connection is the case the spin is for, and there nobody else wants the core.
 
 use crate::exec::Executor;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 /// The default [`SpinGate::window`]: a little longer than a Python client's turnaround
@@ -29,7 +37,8 @@ pub const DEFAULT_REPLY_SPIN: Duration = Duration::from_micros(100);
 /// CPU than the wake-up it would have saved.
 pub const MAX_REPLY_SPIN: Duration = Duration::from_millis(1);
 
-/// The server-wide permission to spin: one connection at a time, while the executor is idle.
+/// The server-wide permission to spin: with one session open, one connection at a time,
+/// while the executor is idle.
 #[derive(Debug)]
 pub struct SpinGate {
     window: Duration,
@@ -37,6 +46,18 @@ pub struct SpinGate {
     exec: Executor,
     /// Requests that arrived while their connection spun.
     caught: AtomicU64,
+    /// Sessions open now ([`SpinGate::join`]).
+    sessions: AtomicUsize,
+}
+
+/// A session's place in the count of open sessions; it leaves the count when dropped.
+#[derive(Debug)]
+pub struct SpinMember(Arc<SpinGate>);
+
+impl Drop for SpinMember {
+    fn drop(&mut self) {
+        self.0.sessions.fetch_sub(1, Ordering::AcqRel);
+    }
 }
 
 /// A connection's turn to spin; the next connection may spin once it is dropped.
@@ -58,6 +79,7 @@ impl SpinGate {
             taken: AtomicBool::new(false),
             exec,
             caught: AtomicU64::new(0),
+            sessions: AtomicUsize::new(0),
         }
     }
 
@@ -76,9 +98,16 @@ impl SpinGate {
         self.caught.fetch_add(1, Ordering::Relaxed);
     }
 
-    /// The turn to spin, if nobody else spins and the executor is idle.
+    /// Counts a session as open for as long as the returned member lives.
+    pub fn join(self: &Arc<Self>) -> SpinMember {
+        self.sessions.fetch_add(1, Ordering::AcqRel);
+        SpinMember(self.clone())
+    }
+
+    /// The turn to spin, if at most one session is open, nobody else spins and the
+    /// executor is idle.
     pub fn enter(&self) -> Option<SpinTurn<'_>> {
-        if self.window.is_zero() {
+        if self.window.is_zero() || self.sessions.load(Ordering::Acquire) > 1 {
             return None;
         }
         self.taken
@@ -92,6 +121,23 @@ impl SpinGate {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn nobody_spins_while_a_second_session_is_open() {
+        let exec = Executor::start(1).unwrap();
+        let gate = Arc::new(SpinGate::new(DEFAULT_REPLY_SPIN, exec.clone()));
+        let first = gate.join();
+        assert!(gate.enter().is_some(), "one session may spin");
+        let second = gate.join();
+        assert!(
+            gate.enter().is_none(),
+            "two sessions: the core may be wanted"
+        );
+        drop(first);
+        assert!(gate.enter().is_some(), "one again once the other has gone");
+        drop(second);
+        exec.stop();
+    }
 
     #[test]
     fn one_connection_spins_at_a_time_and_none_with_a_zero_window() {

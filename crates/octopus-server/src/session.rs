@@ -206,6 +206,9 @@ pub struct SimHandle {
     account: Arc<Account>,
     /// Set when a request panicked; the session is then gone and must be closed.
     failed: AtomicBool,
+    /// This session in the count that decides whether a connection may spin for its
+    /// client's requests (see [`crate::reply_spin`]).
+    _spin: crate::reply_spin::SpinMember,
 }
 
 /// Memory reserved for a session's buffers when it opens: a full request line, the reply
@@ -230,6 +233,7 @@ impl SimHandle {
             clock: SessionClock::new(),
             account,
             failed: AtomicBool::new(false),
+            _spin: services.spin.join(),
         })
     }
 
