@@ -391,8 +391,7 @@ fn build_scene(
         })?;
     }
     if let Some(schedule) = schedule {
-        scene.integrator = schedule.applied_to(&scene.integrator);
-        scene.validate().map_err(|e| {
+        scene.apply_schedule(schedule).map_err(|e| {
             ProtoError::new(
                 ErrorCode::InvalidScene,
                 format!("invalid with schedule {schedule}: {e}"),

@@ -93,8 +93,7 @@ impl LegacyConfig {
             .get(&self.scene)
             .map_err(|e| format!("legacy scene {:?} is not available: {e}", self.scene))?;
         if let Some(schedule) = self.schedule {
-            scene.integrator = schedule.applied_to(&scene.integrator);
-            scene.validate().map_err(|e| {
+            scene.apply_schedule(schedule).map_err(|e| {
                 format!(
                     "legacy scene {:?} is invalid with schedule {schedule}: {e}",
                     self.scene

@@ -141,6 +141,17 @@ impl Scene {
         *self = candidate;
         Ok(())
     }
+
+    /// Integrates with the named `schedule` over the same action duration
+    /// ([`Schedule::applied_to`](super::Schedule::applied_to)) and revalidates. On error the
+    /// scene is unchanged.
+    pub fn apply_schedule(&mut self, schedule: super::Schedule) -> Result<(), SceneError> {
+        let mut candidate = self.clone();
+        candidate.integrator = schedule.applied_to(&self.integrator);
+        candidate.validate()?;
+        *self = candidate;
+        Ok(())
+    }
 }
 
 fn known_constants() -> String {
