@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import re
 import shlex
 import statistics
@@ -40,24 +39,9 @@ import numpy as np
 from octopus_arm import Client, spawn_server
 from octopus_arm.vector import OctopusArmVectorEnv
 
+from bench_machine import cpu_model, loadavg  # scripts/bench_machine.py, beside this script
+
 REPO = Path(__file__).resolve().parent.parent
-
-
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
-def loadavg() -> str:
-    try:
-        return " ".join(open("/proc/loadavg").read().split()[:3])
-    except OSError:
-        return "?"
 
 
 def single_cell(host: str, port: int, scene: str, encoding: str, spin: Optional[float] = None) -> Tuple[Callable[[float], float], Callable[[], None]]:

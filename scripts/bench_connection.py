@@ -34,7 +34,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import random
 import shlex
 import socket
@@ -43,7 +42,9 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Dict, List, Optional, Tuple
+from typing import Dict, List, Tuple
+
+from bench_machine import cpu_model, loadavg  # scripts/bench_machine.py, beside this script
 
 REPO = Path(__file__).resolve().parent.parent
 MODES = ("single", "single-stdlib", "single-f64", "pipelined")
@@ -185,23 +186,6 @@ def parse_case(text: str) -> Tuple[str, str, str, List[str]]:
     if not sep or len(parts) < 2 or not name:
         raise argparse.ArgumentTypeError(f"--case NAME=BINARY,PYTHON[,ARGS...], got {text!r}")
     return name, parts[0], parts[1], parts[2:]
-
-
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
-def loadavg() -> str:
-    try:
-        return " ".join(open("/proc/loadavg").read().split()[:3])
-    except OSError:
-        return "?"
 
 
 def main() -> int:

@@ -24,7 +24,6 @@ after.
 from __future__ import annotations
 
 import argparse
-import platform
 import statistics
 import sys
 import time
@@ -35,22 +34,7 @@ import numpy as np
 from octopus_arm import spawn_server
 from octopus_arm.vector import OctopusArmVectorEnv
 
-
-def cpu_model() -> str:
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
-def loadavg() -> str:
-    try:
-        return " ".join(open("/proc/loadavg").read().split()[:3])
-    except OSError:
-        return "?"
+from bench_machine import cpu_model, loadavg  # scripts/bench_machine.py, beside this script
 
 
 def rate(env: Any, n: int, seconds: float, actions: np.ndarray) -> float:
