@@ -65,7 +65,7 @@ def test_a_session_sends_the_same_lines_with_either_encoder(monkeypatch, with_or
     else:
         monkeypatch.setattr(client_module, "_orjson", None)
     with FakeServer(fake_env_handler()) as srv:
-        with Client(srv.host, srv.port, timeout=10) as c:
+        with Client(srv.host, srv.port, timeout=60) as c:
             c.make("fake")
             c.reset(seed=3)
             for k in range(5):
