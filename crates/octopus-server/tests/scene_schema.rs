@@ -171,6 +171,15 @@ fn the_schema_and_the_type_agree_on_shape_mistakes() {
         ("unknown method", base.clone(), |v| {
             v["integrator"]["method"] = json!("euler")
         }),
+        ("a schedule's name for the integrator", base.clone(), |v| {
+            v["integrator"] = json!("symplectic_euler_75")
+        }),
+        ("an unknown schedule name", base.clone(), |v| {
+            v["integrator"] = json!("symplectic_euler")
+        }),
+        ("a number for the integrator", base.clone(), |v| {
+            v["integrator"] = json!(75)
+        }),
         ("integral float time limit", base.clone(), |v| {
             v["task"]["time_limit"] = json!(50.0)
         }),

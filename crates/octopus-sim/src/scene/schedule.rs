@@ -8,6 +8,7 @@
 //! change.
 
 use super::types::{IntegratorKind, IntegratorSpec};
+use serde::de::{self, Deserializer, MapAccess, Visitor};
 use serde::{Deserialize, Serialize};
 
 /// A named method and steps per action; applied to a scene it keeps the scene's action
@@ -72,6 +73,42 @@ impl Schedule {
     }
 }
 
+/// Reads a scene's `integrator`: its table, or a schedule's name (`integrator =
+/// "symplectic_euler_75"` in a scene file), which means that schedule over the default action
+/// duration (0.2 × 25 = 5 time units), as [`Schedule::applied_to`] the default table gives it.
+///
+/// A scene always writes the table back, so the name is a way to write a scene, not a second
+/// form that readers of a written scene must know.
+pub(super) fn integrator_table_or_schedule<'de, D: Deserializer<'de>>(
+    d: D,
+) -> Result<IntegratorSpec, D::Error> {
+    struct TableOrName;
+    impl<'de> Visitor<'de> for TableOrName {
+        type Value = IntegratorSpec;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str("an integrator table or a schedule name (")?;
+            for (i, s) in Schedule::ALL.iter().enumerate() {
+                f.write_str(if i == 0 { "" } else { ", " })?;
+                f.write_str(s.name())?;
+            }
+            f.write_str(")")
+        }
+
+        fn visit_str<E: de::Error>(self, name: &str) -> Result<IntegratorSpec, E> {
+            // NOTE: serde's own enum reading, so an unknown name is refused with the known
+            // ones listed, as `make`'s `schedule` refuses it.
+            let schedule = Schedule::deserialize(de::value::StrDeserializer::<E>::new(name))?;
+            Ok(schedule.applied_to(&IntegratorSpec::default()))
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, map: A) -> Result<IntegratorSpec, A::Error> {
+            IntegratorSpec::deserialize(de::value::MapAccessDeserializer::new(map))
+        }
+    }
+    d.deserialize_any(TableOrName)
+}
+
 impl std::fmt::Display for Schedule {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
@@ -128,5 +165,45 @@ mod tests {
             assert_eq!(serde_json::from_str::<Schedule>(&wire).unwrap(), s);
         }
         assert!(serde_json::from_str::<Schedule>("\"symplectic_euler\"").is_err());
+    }
+
+    #[test]
+    fn a_scene_file_may_name_its_schedule_instead_of_writing_the_table() {
+        let mut table = crate::Scene::builtin("legacy-food").unwrap();
+        table.integrator = Schedule::SymplecticEuler75.applied_to(&table.integrator);
+        let mut json: serde_json::Value = serde_json::from_str(&table.to_json_string()).unwrap();
+        let mut without = json.clone();
+        without.as_object_mut().unwrap().remove("integrator");
+        // NOTE: first, since a bare key after a table header would belong to that table.
+        let named = format!(
+            "integrator = \"symplectic_euler_75\"\n{}",
+            toml::to_string(&without).unwrap()
+        );
+        assert_eq!(
+            crate::Scene::from_toml_str(&named).unwrap(),
+            table,
+            "{named}"
+        );
+
+        json["integrator"] = "symplectic_euler_75".into();
+        assert_eq!(crate::Scene::from_json_value(json.clone()).unwrap(), table);
+        json["integrator"] = "rk4_25".into();
+        let default = crate::Scene::from_json_value(json.clone()).unwrap();
+        assert_eq!(default.integrator, IntegratorSpec::default());
+
+        for (bad, says) in [
+            (serde_json::json!("symplectic_euler"), "rk4_25"),
+            (serde_json::json!(75), "a schedule name"),
+            (serde_json::json!([1, 2]), "an integrator table"),
+        ] {
+            json["integrator"] = bad.clone();
+            let err = crate::Scene::from_json_value(json.clone())
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(says), "{bad}: {err}");
+        }
+        json["integrator"] = serde_json::json!({"method": "rk4", "stpe": 0.1});
+        let err = crate::Scene::from_json_value(json).unwrap_err().to_string();
+        assert!(err.contains("stpe"), "a table's own errors survive: {err}");
     }
 }

@@ -31,8 +31,12 @@ pub struct Scene {
     /// Physical constants.
     #[serde(default)]
     pub constants: Constants,
-    /// Integration method and schedule.
-    #[serde(default)]
+    /// Integration method and schedule; a scene file may name a [`Schedule`](super::Schedule)
+    /// instead of writing the table (`integrator = "symplectic_euler_75"`).
+    #[serde(
+        default,
+        deserialize_with = "super::schedule::integrator_table_or_schedule"
+    )]
     pub integrator: IntegratorSpec,
     /// Optional randomisation applied at every reset.
     #[serde(default, skip_serializing_if = "Randomization::is_none")]
