@@ -17,7 +17,11 @@ episode ends, resets not counted):
 * ``single-f64``: ``Client.step`` with the compact encoding (PROTOCOL.md 4.12), where the case's
   server and client have it (``-`` otherwise).
 * ``pipelined``: 64 step lines written at once, then their 64 replies read (an open-loop action
-  sequence), on a raw socket: the server's own rate with the client out of the way.
+  sequence), on a raw socket: the server's own rate with the client out of the way, but for
+  the time the server waits while the client reads a burst's replies and writes the next.
+* ``pipelined-2``: the same with two bursts in flight: the next 64 lines are written before the
+  previous burst's replies are read, so the server always has requests queued (the steps sent
+  after an episode's end are refused as ``episode_over`` and not counted).
 
     .venv/bin/python scripts/bench_connection.py --case now=target/release/octopus,.venv/bin/python
     git worktree add /tmp/base fe53635 && (cd /tmp/base && cargo build --release -p octopus-cli)
@@ -47,7 +51,7 @@ from typing import Dict, List, Tuple
 from bench_machine import cpu_model, loadavg  # scripts/bench_machine.py, beside this script
 
 REPO = Path(__file__).resolve().parent.parent
-MODES = ("single", "single-stdlib", "single-f64", "pipelined")
+MODES = ("single", "single-stdlib", "single-f64", "pipelined", "pipelined-2")
 PIPELINE = 64
 
 
@@ -116,7 +120,7 @@ def measure_single(port: int, scene: str, seconds: float, stdlib: bool, encoding
             return steps / (now - t0)
 
 
-def measure_pipelined(port: int, scene: str, seconds: float) -> float:
+def measure_pipelined(port: int, scene: str, seconds: float, in_flight: int = 1) -> float:
     try:  # the replies' parsing is the client's share: as little of it as can be had
         from orjson import loads
     except ImportError:
@@ -142,20 +146,36 @@ def measure_pipelined(port: int, scene: str, seconds: float) -> float:
         for _ in range(PIPELINE)
     ]
     burst = b"".join(lines)
-    steps, t0 = 0, time.perf_counter()
-    while True:
-        sock.sendall(burst)
-        over = False
+
+    def replies() -> Tuple[int, bool]:
+        """Reads one burst's replies: the steps served, and whether an episode ended."""
+        served, over = 0, False
         for _ in range(PIPELINE):
             reply = loads(reader.readline())
             data = reply.get("data")
             if reply.get("type") == "step" and data is not None:
-                steps += 1
+                served += 1
                 over = over or data["terminated"] or data["truncated"]
-            else:  # episode_over for the steps after an episode's end within the burst
+            else:  # episode_over for the steps after an episode's end
                 over = True
+        return served, over
+
+    steps, t0 = 0, time.perf_counter()
+    # NOTE: a burst is about 46 kB of requests; the one written before reading fits in the
+    # server's receive buffer (128 kB by default) even while the server waits for us to read
+    # its replies, so writing it first cannot deadlock.
+    for _ in range(in_flight - 1):
+        sock.sendall(burst)
+    while True:
+        sock.sendall(burst)
+        served, over = replies()
+        steps += served
         if over:
+            for _ in range(in_flight - 1):  # the bursts sent after the end, refused
+                steps += replies()[0]
             request({"id": 2, "type": "reset", "data": {"seed": steps}})
+            for _ in range(in_flight - 1):
+                sock.sendall(burst)
         now = time.perf_counter()
         if now - t0 >= seconds:
             sock.close()
@@ -167,8 +187,8 @@ def worker(args: argparse.Namespace) -> int:
     binary, mode = args.worker
     proc, port = start_server(binary, args.server_arg)
     try:
-        if mode == "pipelined":
-            rate = measure_pipelined(port, args.scene, args.seconds)
+        if mode.startswith("pipelined"):
+            rate = measure_pipelined(port, args.scene, args.seconds, 2 if mode == "pipelined-2" else 1)
         elif mode == "single-f64":
             rate = measure_single(port, args.scene, args.seconds, stdlib=False, encoding="f64")
         else:
