@@ -190,6 +190,13 @@ mod tests {
         json["integrator"] = "rk4_25".into();
         let default = crate::Scene::from_json_value(json.clone()).unwrap();
         assert_eq!(default.integrator, IntegratorSpec::default());
+        json["integrator"] = serde_json::Value::Null;
+        let null = crate::Scene::from_json_value(json.clone()).unwrap();
+        assert_eq!(
+            null.integrator,
+            IntegratorSpec::default(),
+            "null means absent, as elsewhere"
+        );
 
         for (bad, says) in [
             (serde_json::json!("symplectic_euler"), "rk4_25"),
