@@ -559,11 +559,10 @@ fn parse_schedule(name: &str) -> Result<octopus_sim::Schedule, String> {
         .into_iter()
         .find(|s| s.name() == name)
         .ok_or_else(|| {
-            let known: Vec<_> = octopus_sim::Schedule::ALL
-                .iter()
-                .map(|s| s.name())
-                .collect();
-            format!("unknown schedule {name:?}; known: {}", known.join(", "))
+            format!(
+                "unknown schedule {name:?}; known: {}",
+                octopus_sim::Schedule::names()
+            )
         })
 }
 

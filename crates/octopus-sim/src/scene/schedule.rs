@@ -41,6 +41,11 @@ impl Schedule {
         }
     }
 
+    /// Every schedule's name, comma-separated, for messages that list the known ones.
+    pub fn names() -> String {
+        Schedule::ALL.map(Schedule::name).join(", ")
+    }
+
     /// Its method.
     pub fn method(self) -> IntegratorKind {
         match self {
@@ -87,12 +92,11 @@ pub(super) fn integrator_table_or_schedule<'de, D: Deserializer<'de>>(
         type Value = IntegratorSpec;
 
         fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-            f.write_str("an integrator table or a schedule name (")?;
-            for (i, s) in Schedule::ALL.iter().enumerate() {
-                f.write_str(if i == 0 { "" } else { ", " })?;
-                f.write_str(s.name())?;
-            }
-            f.write_str(")")
+            write!(
+                f,
+                "an integrator table or a schedule name ({})",
+                Schedule::names()
+            )
         }
 
         fn visit_str<E: de::Error>(self, name: &str) -> Result<IntegratorSpec, E> {
