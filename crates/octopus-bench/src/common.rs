@@ -128,14 +128,7 @@ pub fn machine() -> String {
     } else {
         "release"
     };
-    #[cfg(target_arch = "x86_64")]
-    let simd = if std::arch::is_x86_feature_detected!("avx2") {
-        "AVX2 kernels"
-    } else {
-        "portable kernels"
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let simd = "portable kernels";
+    let simd = format!("{} kernels", octopus_sim::Simd::selected());
     format!(
         "machine: {cpu}, {cores} cores; build: {profile}, {simd}; {} {}",
         std::env::consts::OS,

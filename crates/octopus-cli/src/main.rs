@@ -7,8 +7,9 @@
 //!
 //! Exit codes: 0 success, 1 runtime failure (e.g. the port is taken, a scene
 //! file is bad for `validate`, `run` or `convert`), 2 bad usage (clap's own
-//! errors, an unknown `--scene`, a bad scene file given to `serve`, or a
-//! non-loopback `--bind` without an access token). A closed stdout counts as
+//! errors, an unknown `--scene`, a bad scene file given to `serve`, a
+//! non-loopback `--bind` without an access token, or an `OCTOPUS_SIMD` that
+//! names no kernel build). A closed stdout counts as
 //! success (ripgrep's rule).
 #![deny(missing_docs)]
 
@@ -61,6 +62,11 @@ fn return_freed_memory() {
 fn main() -> ExitCode {
     return_freed_memory();
     let cli = Cli::parse();
+    // The simulation ignores a cap it cannot read; a mistyped one is the user's to hear of.
+    if let Err(e) = octopus_sim::Simd::env_cap() {
+        eprintln!("octopus: {}: {e}", octopus_sim::SIMD_ENV);
+        return ExitCode::from(2);
+    }
     match cli.command {
         Command::Scenes(args) => outcome(scenes::list(&args)),
         Command::Run(args) => outcome(run::run(&args)),

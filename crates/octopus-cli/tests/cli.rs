@@ -203,6 +203,30 @@ fn bad_flags_are_usage_errors() {
     }
 }
 
+/// `OCTOPUS_SIMD` caps the kernels' SIMD level; a value that names none is a usage error
+/// at startup, not a silent fallback.
+#[test]
+fn an_unknown_simd_cap_is_a_usage_error() {
+    let out = octopus()
+        .arg("scenes")
+        .env("OCTOPUS_SIMD", "sse9")
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(out.stdout.is_empty());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("OCTOPUS_SIMD") && err.contains("\"sse9\"") && err.contains("avx512"),
+        "{err}"
+    );
+    let out = octopus()
+        .arg("scenes")
+        .env("OCTOPUS_SIMD", "AVX2")
+        .output()
+        .expect("run");
+    assert_eq!(out.status.code(), Some(0), "names are read case-blind");
+}
+
 #[test]
 fn binding_beyond_loopback_needs_a_token() {
     let out = octopus()

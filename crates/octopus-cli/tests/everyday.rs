@@ -223,13 +223,13 @@ fn scenes_lists_the_family_and_the_files() {
 #[test]
 fn bench_speed_quick_writes_a_non_empty_svg() {
     let dir = tempfile::tempdir().unwrap();
-    let out = octopus(&[
-        "bench",
-        "speed",
-        "--quick",
-        "--out",
-        dir.path().to_str().unwrap(),
-    ]);
+    // The cap every processor can meet, so that the machine line names it everywhere.
+    let out = Command::new(env!("CARGO_BIN_EXE_octopus"))
+        .args(["bench", "speed", "--quick", "--out"])
+        .arg(dir.path())
+        .env("OCTOPUS_SIMD", "portable")
+        .output()
+        .expect("run octopus");
     assert!(
         out.status.success(),
         "{}{}",
@@ -243,6 +243,12 @@ fn bench_speed_quick_writes_a_non_empty_svg() {
     );
     assert!(!text(&out.stderr).contains("FontUnavailable"));
     assert!(text(&out.stdout).contains(&format!("results (CSV, SVG) in {}", dir.path().display())));
+    assert!(
+        text(&out.stdout).contains("release, portable kernels")
+            || text(&out.stdout).contains("debug, portable kernels"),
+        "the machine line names the kernels that ran: {}",
+        text(&out.stdout)
+    );
 }
 
 #[test]

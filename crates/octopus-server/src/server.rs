@@ -129,7 +129,8 @@ struct Listener {
 impl Listener {
     async fn run(&mut self) {
         if let Ok(addr) = self.listener.local_addr() {
-            info!(%addr, "accepting connections");
+            // Which copy of the kernels steps the sessions (`OCTOPUS_SIMD` caps it).
+            info!(%addr, kernels = %octopus_sim::Simd::selected(), "accepting connections");
         }
         let mut errors = AcceptErrors::default();
         loop {

@@ -73,11 +73,12 @@ impl Dynamics {
         self.kernel.is_some()
     }
 
-    /// Runs the portable kernels even where AVX2 is available (for tests).
+    /// Runs the copy of the kernels `simd`, or the widest the processor has below it (for
+    /// tests).
     #[cfg(test)]
-    pub(crate) fn set_avx2(&mut self, on: bool) {
+    pub(crate) fn set_simd(&mut self, simd: crate::Simd) {
         if let Some(k) = &mut self.kernel {
-            k.set_avx2(on);
+            k.set_simd(simd);
         }
     }
 
@@ -306,9 +307,11 @@ mod tests {
     use crate::scene::ArmGenerator;
     use rand::{Rng, SeedableRng};
 
-    /// The AVX2 and portable kernels give the same bits on random states and activations.
+    /// Every copy of the kernels this processor can run (portable, AVX2, AVX-512) gives the
+    /// same bits on random states and activations, in the observation's layout and in the
+    /// kernel's own.
     #[test]
-    fn both_kernel_builds_agree_bit_for_bit() {
+    fn every_kernel_build_agrees_bit_for_bit() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for name in ["food", "legacy-food", "target", "legacy-target"] {
             let scene = Scene::builtin(name).unwrap();
@@ -321,9 +324,21 @@ mod tests {
         fn run(scene: &Scene, rng: &mut rand_chacha::ChaCha8Rng) {
             let mut a = Dynamics::new(scene);
             assert!(a.is_compiled(), "{}", scene.name);
-            let mut b = a.clone();
-            b.set_avx2(false);
+            let levels: Vec<crate::Simd> = crate::Simd::ALL
+                .into_iter()
+                .filter(|l| *l <= crate::Simd::supported())
+                .collect();
+            let mut builds: Vec<Dynamics> = levels
+                .iter()
+                .map(|l| {
+                    let mut b = a.clone();
+                    b.set_simd(*l);
+                    b
+                })
+                .collect();
+            a.set_simd(crate::Simd::Portable);
             let n = a.dim();
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             for _ in 0..200 {
                 let y: Vec<f64> = (0..n)
                     .map(|i| {
@@ -338,12 +353,34 @@ mod tests {
                 for x in a.activation.iter_mut() {
                     *x = rng.gen();
                 }
-                b.activation.copy_from_slice(&a.activation);
-                let (mut da, mut db) = (vec![0.0; n], vec![0.0; n]);
-                a.derivative(&y, &mut da);
-                b.derivative(&y, &mut db);
-                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&da), bits(&db), "{}", scene.name);
+                let mut want = vec![0.0; n];
+                a.derivative(&y, &mut want);
+                let (base, active) = (a.base, a.bodies.active.clone());
+                let arrays = |d: &mut Dynamics| {
+                    let k = d.kernel.as_mut().expect("compiled");
+                    let mut z = vec![0.0; k.arrays_len()];
+                    k.observed_to_arrays(&y, &mut z);
+                    k.set_activation(&d.activation);
+                    let mut dz = vec![0.0; z.len()];
+                    k.derivative_arrays(&base, &active, &z, &mut dz);
+                    dz
+                };
+                let want_arrays = arrays(&mut a);
+                assert!(want.iter().chain(&want_arrays).all(|x| x.is_finite()));
+                assert!(want_arrays[2..].iter().any(|x| *x != 0.0), "{}", scene.name);
+                for (l, b) in levels.iter().zip(builds.iter_mut()) {
+                    b.activation.copy_from_slice(&a.activation);
+                    let mut got = vec![0.0; n];
+                    b.derivative(&y, &mut got);
+                    assert_eq!(bits(&got), bits(&want), "{} at {l}", scene.name);
+                    let got_arrays = arrays(b);
+                    assert_eq!(
+                        bits(&got_arrays),
+                        bits(&want_arrays),
+                        "{} at {l}, kernel layout",
+                        scene.name
+                    );
+                }
             }
         }
     }

@@ -70,6 +70,7 @@ pub use env::{
     StepOutcome,
 };
 pub use error::{BatchError, CatalogueError, EnvError, SceneError};
+pub use kernel::simd::{Simd, UnknownSimd, SIMD_ENV};
 pub use laws::{BaseLaw, FrictionLaw, LawOverrides, Laws, MuscleLaw, PressureLaw, Variant};
 pub use scene::{
     ArmGenerator, Scene, SceneCatalogue, SceneFormat, Schedule, BUILTIN_SCENES, DEFAULT_SCENE,

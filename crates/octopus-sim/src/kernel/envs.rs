@@ -14,6 +14,7 @@ use super::compartment::{compartment, node, Coeff, Corners, Side, Terms, Tip};
 use super::lanes::Avx;
 use super::lanes::{quads, quads_mut, Lane, V4};
 use super::repulsion::Scan;
+use super::simd::Simd;
 use super::sweep::{Points, Sweep, SweepParams};
 use super::vector::CoordinateRun;
 use super::ArmKernel;
@@ -48,7 +49,8 @@ pub(crate) struct EnvsKernel {
     inv_mass: Vec<f64>,
     /// The particle of each state slot.
     slot_particle: Vec<usize>,
-    avx2: bool,
+    /// The copy of the kernels that runs (the single kernel's).
+    simd: Simd,
     /// The coordinates of the four-arm state (entry `k` of lane `l` at `4k + l`): `θ`'s four
     /// lanes, and `(x, y)` of every slot's.
     runs: [CoordinateRun; 2],
@@ -118,7 +120,7 @@ impl ArmKernel {
             }),
             inv_mass: (0..n).map(|i| self.inv_mass[slot(i)]).collect(),
             slot_particle: layout.slot_particles(),
-            avx2: self.avx2,
+            simd: self.simd,
             runs: [
                 CoordinateRun::block(0, LANES, LANES),
                 CoordinateRun {
@@ -179,16 +181,16 @@ impl EnvsKernel {
     /// Writes `f(y)` into `dy` for the four arms of a group (both `[entry][lane]`), with the
     /// activations and food in `s`.
     pub fn derivative(&self, s: &mut Scratch, sweeps: &mut Sweeps, y: &[f64], dy: &mut [f64]) {
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: the processor supports AVX2 (`avx2_available`, checked when the kernel
-            // was compiled), which is all a function compiled with that feature requires.
-            #[allow(unsafe_code)]
-            unsafe {
-                return self.derivative_avx2(s, sweeps, y, dy);
-            }
+        // SAFETY (both blocks): `self.simd` is the single kernel's, at most what the processor
+        // supports, which is all a function compiled with those features requires.
+        #[allow(unsafe_code)]
+        match self.simd {
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx512 => unsafe { self.derivative_avx512(s, sweeps, y, dy) },
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2 => unsafe { self.derivative_avx2(s, sweeps, y, dy) },
+            _ => self.evaluate::<V4>(s, sweeps, y, dy),
         }
-        self.evaluate::<V4>(s, sweeps, y, dy)
     }
 
     /// [`evaluate`](Self::evaluate) compiled for AVX2.
@@ -196,6 +198,20 @@ impl EnvsKernel {
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)]
     unsafe fn derivative_avx2(
+        &self,
+        s: &mut Scratch,
+        sweeps: &mut Sweeps,
+        y: &[f64],
+        dy: &mut [f64],
+    ) {
+        self.evaluate::<Avx>(s, sweeps, y, dy)
+    }
+
+    /// [`evaluate`](Self::evaluate) compiled for AVX2 with AVX-512 registers.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    #[allow(unsafe_code)]
+    unsafe fn derivative_avx512(
         &self,
         s: &mut Scratch,
         sweeps: &mut Sweeps,

@@ -249,9 +249,11 @@ pub(crate) use avx::Avx;
 mod avx {
     //! SAFETY (for every `unsafe` block below): these are AVX instructions, which are sound to
     //! execute on a processor that has AVX. `Avx` values are only created by kernels
-    //! instantiated for `Avx`, and those run only inside `ArmKernel::derivative_avx2`, which is
-    //! only called after `is_x86_feature_detected!("avx2")` returned true. Loads and stores go
-    //! through arrays, or slices checked to hold four elements.
+    //! instantiated for `Avx`, and those run only inside the kernels' copies compiled for
+    //! AVX2 or AVX-512 (`derivative_avx2`, `derivative_avx512` and their kind), which are
+    //! only called at a `Simd` level the processor supports (`Simd::supported`, from
+    //! `is_x86_feature_detected!`). Loads and stores go through arrays, or slices checked to
+    //! hold four elements.
 
     use super::Lane;
     use std::arch::x86_64::*;

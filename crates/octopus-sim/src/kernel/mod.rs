@@ -19,8 +19,10 @@
 //! do not have the ladder shape (terms edited by hand, say) is not compiled, and
 //! [`Dynamics`](crate::dynamics::Dynamics) evaluates the reference terms instead.
 //!
-//! The kernels are compiled twice, for plain x86-64 and for AVX2, chosen when the processor
-//! has AVX2 (the compiler packs divisions only when targeting AVX2). Both give the same bits.
+//! The kernels are compiled three times, for plain x86-64, for AVX2 and for AVX2 with
+//! AVX-512's registers, and the widest the processor has runs ([`simd`]: the compiler packs
+//! divisions only when targeting AVX2, and spills less with AVX-512's 32 registers). All give
+//! the same bits.
 //!
 //! # How to add a term
 //! A new term first works without the kernels: an arm `ForceTerm::<Name>(_) => return None`
@@ -42,6 +44,7 @@ pub(crate) mod envs;
 mod ladder;
 mod lanes;
 mod repulsion;
+pub(crate) mod simd;
 mod sweep;
 pub(crate) use sweep::Sweep;
 pub(crate) mod vector;
@@ -57,6 +60,7 @@ use ladder::Ladder;
 use lanes::Avx;
 use lanes::{Lane, V4};
 use repulsion::{Scan, SweepRepulsion};
+use simd::Simd;
 use weight::Weight;
 
 /// Positions, velocities and accumulated forces of every particle, as padded arrays: upper
@@ -135,8 +139,8 @@ pub(crate) struct ArmKernel {
     food_friction: Option<f64>,
     repulsion: Option<SweepRepulsion>,
     weight: Option<Weight>,
-    /// Run the copy of the kernels compiled for AVX2 (checked once, when compiled).
-    avx2: bool,
+    /// The copy of the kernels that runs ([`Simd::selected`] when compiled).
+    simd: Simd,
     /// The coordinates of the kernel's own state layout (`θ`, then every position array).
     runs: [CoordinateRun; 2],
 }
@@ -174,7 +178,7 @@ impl ArmKernel {
             food_friction: None,
             repulsion: None,
             weight: None,
-            avx2: avx2_available(),
+            simd: Simd::selected(),
             runs: [
                 CoordinateRun::block(0, 1, 1),
                 CoordinateRun::block(2, 2 * len, 2 * len),
@@ -245,22 +249,24 @@ impl ArmKernel {
         y: &[f64],
         dy: &mut [f64],
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: the processor supports AVX2 (`avx2_available`), which is all a function
-            // compiled with that target feature requires of its caller.
-            #[allow(unsafe_code)]
-            unsafe {
-                return self.derivative_avx2(base, active, activation, y, dy);
-            }
+        // SAFETY (both blocks): `self.simd` is at most `Simd::supported()`, so the processor
+        // has the features the function is compiled for, which is all such a function
+        // requires of its caller.
+        #[allow(unsafe_code)]
+        match self.simd {
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx512 => unsafe { self.derivative_avx512(base, active, activation, y, dy) },
+            #[cfg(target_arch = "x86_64")]
+            Simd::Avx2 => unsafe { self.derivative_avx2(base, active, activation, y, dy) },
+            _ => self.evaluate::<V4>(base, active, activation, y, dy),
         }
-        self.evaluate::<V4>(base, active, activation, y, dy)
     }
 
-    /// Runs the portable kernels even where AVX2 is available (for tests).
+    /// Runs the copy of the kernels `simd`, or the widest the processor has below it (for
+    /// tests).
     #[cfg(test)]
-    pub fn set_avx2(&mut self, on: bool) {
-        self.avx2 = on && avx2_available();
+    pub fn set_simd(&mut self, simd: Simd) {
+        self.simd = simd.min(Simd::supported());
     }
 
     /// [`evaluate`](Self::evaluate) compiled for AVX2.
@@ -268,6 +274,21 @@ impl ArmKernel {
     #[target_feature(enable = "avx2")]
     #[allow(unsafe_code)]
     unsafe fn derivative_avx2(
+        &mut self,
+        base: &Base,
+        active: &[bool],
+        activation: &[f64],
+        y: &[f64],
+        dy: &mut [f64],
+    ) {
+        self.evaluate::<Avx>(base, active, activation, y, dy)
+    }
+
+    /// [`evaluate`](Self::evaluate) compiled for AVX2 with AVX-512 registers.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl")]
+    #[allow(unsafe_code)]
+    unsafe fn derivative_avx512(
         &mut self,
         base: &Base,
         active: &[bool],
@@ -487,16 +508,4 @@ pub(crate) fn extra_heap_bytes(layout: Layout, stage_vectors: u64, arrays: bool)
         0
     };
     record + masks + extra
-}
-
-/// True when the processor supports AVX2.
-pub(crate) fn avx2_available() -> bool {
-    #[cfg(target_arch = "x86_64")]
-    {
-        std::arch::is_x86_feature_detected!("avx2")
-    }
-    #[cfg(not(target_arch = "x86_64"))]
-    {
-        false
-    }
 }

@@ -1,30 +1,62 @@
-//! The integrators' element-wise vector updates, compiled for plain x86-64 and for AVX2 and
-//! chosen at run time (the same IEEE operations either way, so the same bits).
+//! The integrators' element-wise vector updates, compiled for each [`Simd`] level and chosen
+//! at run time (the same IEEE operations at every level, so the same bits).
 
-/// `out[i] = y[i] + s · k[i]`.
-pub fn add_scaled(out: &mut [f64], y: &[f64], s: f64, k: &[f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if super::avx2_available() {
-        // SAFETY: the processor supports AVX2, all a function compiled for it requires.
-        #[allow(unsafe_code)]
-        unsafe {
-            return add_scaled_avx2(out, y, s, k);
+use super::simd::Simd;
+
+/// Defines `pub fn $name($args)`, which runs `$plain` compiled for the selected [`Simd`]
+/// level: each update is one loop, and only the copies differ.
+macro_rules! simd_update {
+    ($(#[$doc:meta])* $name:ident => $plain:ident ($($arg:ident: $ty:ty),*)) => {
+        $(#[$doc])*
+        pub fn $name($($arg: $ty),*) {
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx2")]
+                #[allow(unsafe_code)]
+                unsafe fn avx2($($arg: $ty),*) {
+                    $plain($($arg),*)
+                }
+                #[target_feature(enable = "avx2,avx512f,avx512vl")]
+                #[allow(unsafe_code)]
+                unsafe fn avx512($($arg: $ty),*) {
+                    $plain($($arg),*)
+                }
+                // SAFETY (both blocks): `Simd::selected()` is at most what the processor
+                // supports, all a function compiled for those features requires.
+                #[allow(unsafe_code)]
+                match Simd::selected() {
+                    Simd::Avx512 => return unsafe { avx512($($arg),*) },
+                    Simd::Avx2 => return unsafe { avx2($($arg),*) },
+                    Simd::Portable => {}
+                }
+            }
+            $plain($($arg),*)
         }
-    }
-    add_scaled_plain(out, y, s, k)
+    };
 }
 
-/// `v[i] += s · k[i]`.
-pub fn axpy(v: &mut [f64], s: f64, k: &[f64]) {
-    #[cfg(target_arch = "x86_64")]
-    if super::avx2_available() {
-        // SAFETY: as in `add_scaled`.
-        #[allow(unsafe_code)]
-        unsafe {
-            return axpy_avx2(v, s, k);
-        }
-    }
-    axpy_plain(v, s, k)
+simd_update! {
+    /// `out[i] = y[i] + s · k[i]`.
+    add_scaled => add_scaled_plain(out: &mut [f64], y: &[f64], s: f64, k: &[f64])
+}
+
+simd_update! {
+    /// `v[i] += s · k[i]`.
+    axpy => axpy_plain(v: &mut [f64], s: f64, k: &[f64])
+}
+
+simd_update! {
+    /// `y[i] += s · (((k1[i] + 2 k2[i]) + 2 k3[i]) + k4[i])`, the RK4 update in the 2006 order.
+    rk4_update => rk4_update_plain(y: &mut [f64], s: f64, k: [&[f64]; 4])
+}
+
+simd_update! {
+    /// The symplectic Euler update from the derivative `dy`: `y[i] += h · (dy[i] + h · dy[i +
+    /// o])` for the coordinates of `runs` (rate at `i + o`), `y[i] += h · dy[i]` for every
+    /// other entry (see [`crate::integrators::SymplecticEuler`]).
+    symplectic_update => symplectic_update_plain(
+        y: &mut [f64], dy: &[f64], h: f64, runs: &[CoordinateRun]
+    )
 }
 
 #[inline(always)]
@@ -32,26 +64,6 @@ fn axpy_plain(v: &mut [f64], s: f64, k: &[f64]) {
     for (v, k) in v.iter_mut().zip(k) {
         *v += s * k;
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(unsafe_code)]
-unsafe fn axpy_avx2(v: &mut [f64], s: f64, k: &[f64]) {
-    axpy_plain(v, s, k)
-}
-
-/// `y[i] += s · (((k1[i] + 2 k2[i]) + 2 k3[i]) + k4[i])`, the RK4 update in the 2006 order.
-pub fn rk4_update(y: &mut [f64], s: f64, k: [&[f64]; 4]) {
-    #[cfg(target_arch = "x86_64")]
-    if super::avx2_available() {
-        // SAFETY: as in `add_scaled`.
-        #[allow(unsafe_code)]
-        unsafe {
-            return rk4_update_avx2(y, s, k);
-        }
-    }
-    rk4_update_plain(y, s, k)
 }
 
 #[inline(always)]
@@ -69,35 +81,6 @@ fn rk4_update_plain(y: &mut [f64], s: f64, k: [&[f64]; 4]) {
         let sum = ((k1[i] + 2.0 * k2[i]) + 2.0 * k3[i]) + k4[i];
         y[i] += s * sum;
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(unsafe_code)]
-unsafe fn add_scaled_avx2(out: &mut [f64], y: &[f64], s: f64, k: &[f64]) {
-    add_scaled_plain(out, y, s, k)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(unsafe_code)]
-unsafe fn rk4_update_avx2(y: &mut [f64], s: f64, k: [&[f64]; 4]) {
-    rk4_update_plain(y, s, k)
-}
-
-/// The symplectic Euler update from the derivative `dy`: `y[i] += h · (dy[i] + h · dy[i + o])`
-/// for the coordinates of `runs` (rate at `i + o`), `y[i] += h · dy[i]` for every other entry
-/// (see [`crate::integrators::SymplecticEuler`]).
-pub fn symplectic_update(y: &mut [f64], dy: &[f64], h: f64, runs: &[CoordinateRun]) {
-    #[cfg(target_arch = "x86_64")]
-    if super::avx2_available() {
-        // SAFETY: as in `add_scaled`.
-        #[allow(unsafe_code)]
-        unsafe {
-            return symplectic_update_avx2(y, dy, h, runs);
-        }
-    }
-    symplectic_update_plain(y, dy, h, runs)
 }
 
 #[inline(always)]
@@ -119,13 +102,6 @@ fn symplectic_update_plain(y: &mut [f64], dy: &[f64], h: f64, runs: &[Coordinate
         }
     }
     axpy_plain(&mut y[next..], h, &dy[next..]);
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[allow(unsafe_code)]
-unsafe fn symplectic_update_avx2(y: &mut [f64], dy: &[f64], h: f64, runs: &[CoordinateRun]) {
-    symplectic_update_plain(y, dy, h, runs)
 }
 
 /// Coordinates of a mechanical state vector whose rates are other entries, in a regular
