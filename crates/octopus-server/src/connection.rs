@@ -64,6 +64,8 @@ pub struct Connection {
     replied_at: Option<Instant>,
     /// Whether the last request came within the spin window of the reply before it.
     hot: bool,
+    /// Whether the session wants the spin at all ([`Connection::set_spin_wanted`]).
+    spin_wanted: bool,
 }
 
 /// What a poll of the socket found (see [`Connection::spin_read`]).
@@ -93,6 +95,7 @@ impl Connection {
             spin: None,
             replied_at: None,
             hot: true,
+            spin_wanted: true,
         }
     }
 
@@ -100,6 +103,22 @@ impl Connection {
     /// gate's window when the gate allows it (see [`crate::reply_spin`]).
     pub fn spin_for_replies(&mut self, gate: Arc<SpinGate>) {
         self.spin = Some(gate);
+    }
+
+    /// Whether to spin for the next requests at all (it still needs the gate's turn).
+    ///
+    /// NOTE: not while the session's steps keep every core busy (a batch stepped in one
+    /// part per core), for the reason the gate spins only with one session: on a 2-core
+    /// machine the spinning thread holds a core that the parts want, and a step of theirs
+    /// takes a millisecond or more, so the wake-up a spin saves is a few percent of it.
+    /// Measured with `bench_batch --threads 2 --counts 8,64 --encoding f64`, 24 runs
+    /// interleaved with the spinning build: median +3 % and +9 % at N = 64, +2 % and −2 % at
+    /// N = 8, inside this host's noise (pair ratios 0.65–1.97), the same as switching the
+    /// spin off (`--reply-spin-us 0`, +9 %). A single environment, a batch of 1, or any
+    /// session on fewer simulation threads than cores leaves a core free, and spins as
+    /// before.
+    pub fn set_spin_wanted(&mut self, wanted: bool) {
+        self.spin_wanted = wanted;
     }
 
     /// Reads the next line without its `\n` (and without a `\r` right before
@@ -145,7 +164,7 @@ impl Connection {
             return Ok(Polled::Nothing);
         };
         let until = replied + gate.window();
-        if !self.hot || Instant::now() >= until {
+        if !self.spin_wanted || !self.hot || Instant::now() >= until {
             return Ok(Polled::Nothing);
         }
         let Some(_turn) = gate.enter() else {
@@ -451,6 +470,36 @@ mod tests {
             .expect("the server end noticed the close");
         assert!(matches!(end, Ok(None)), "end of stream, got {end:?}");
         peer.join().unwrap();
+        exec.stop();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_connection_whose_session_wants_no_spin_never_spins() {
+        use std::io::{BufRead, Write};
+        let (mut server, client, gate, exec) = spinning_pair().await;
+        server.set_spin_wanted(false);
+        // The client answers at once, as in the test above where the spin catches requests;
+        // here none may be caught, and every request must still be read whole.
+        const ROUNDS: usize = 200;
+        let peer = std::thread::spawn(move || {
+            let mut reader = std::io::BufReader::new(client.try_clone().unwrap());
+            let mut writer = client;
+            for k in 0..ROUNDS {
+                let request = format!("{{\"id\":{k}}}\n");
+                writer.write_all(request.as_bytes()).unwrap();
+                let mut reply = String::new();
+                reader.read_line(&mut reply).unwrap();
+                assert_eq!(reply, request, "round {k}");
+            }
+        });
+        let mut echoed = 0;
+        while let Some(line) = server.read_line().await.unwrap() {
+            server.write_line(line.into_bytes()).await.unwrap();
+            echoed += 1;
+        }
+        peer.join().unwrap();
+        assert_eq!(echoed, ROUNDS, "every request echoed once");
+        assert_eq!(gate.caught(), 0, "a connection told not to spin must not");
         exec.stop();
     }
 

@@ -119,7 +119,13 @@ pub const DEFAULT_MAX_BATCH: usize = 256;
 /// The number of simulation worker threads the server uses by default for
 /// batched sessions: one per core the process may run on (1 if unknown).
 pub fn default_sim_threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+    cores()
+}
+
+/// The number of cores the process may run on (1 if unknown), read once.
+pub fn cores() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
+    *CORES.get_or_init(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
 }
 
 /// How long the server tries to deliver an unsolicited error line (`busy`,

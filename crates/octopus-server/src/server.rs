@@ -455,6 +455,8 @@ impl Handler {
                 if want != self.connection.max_line() && !matches!(self.auth, Auth::Waiting(_)) {
                     self.connection.set_max_line(want);
                 }
+                self.connection
+                    .set_spin_wanted(sim.step_parallelism() < crate::limits::cores());
             }
             if close {
                 self.connection.linger(UNSOLICITED_WRITE_TIMEOUT).await;

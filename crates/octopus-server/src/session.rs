@@ -266,6 +266,16 @@ impl SimHandle {
             .map_or(crate::limits::MAX_LINE_BYTES, |s| s.max_line)
     }
 
+    /// How many CPU slots one step of what the session holds keeps busy: a batch's parts
+    /// (one per slot, at most one per environment, as `split_for_step` divides it), else 1.
+    pub fn step_parallelism(&self) -> usize {
+        let session = self.session.lock().unwrap_or_else(|p| p.into_inner());
+        match session.as_ref().map(|s| &s.mode) {
+            Some(Mode::Batch(batch)) => batch.len().clamp(1, self.exec.slots()),
+            _ => 1,
+        }
+    }
+
     /// The session's memory account.
     pub fn account(&self) -> &Arc<Account> {
         &self.account
@@ -537,6 +547,33 @@ mod tests {
 
     fn closure() -> OnceOnSession<impl FnOnce(&mut Session) -> Result<(), ProtoError>> {
         OnceOnSession(Some(|_: &mut Session| Ok(())))
+    }
+
+    /// What decides whether a connection may spin for its client (see
+    /// `Connection::set_spin_wanted`): one slot for a single environment, one per part for
+    /// a batch.
+    #[test]
+    fn a_step_keeps_one_slot_per_part_busy() {
+        let handle = SimHandle::spawn(1, Arc::new(Config::default())).unwrap();
+        let slots = handle.executor().slots();
+        assert_eq!(handle.step_parallelism(), 1, "nothing made yet");
+        let mut session = handle.take().unwrap();
+        session.mode = Mode::Single(Box::new(Single {
+            env: arm(),
+            recorder: None,
+        }));
+        handle.restore(session);
+        assert_eq!(handle.step_parallelism(), 1);
+        for (count, want) in [(1, 1), (3, 3.min(slots)), (64, slots)] {
+            let mut session = handle.take().unwrap();
+            session.mode = Mode::Batch(Batch::from_envs(
+                vec![arm(); count],
+                Default::default(),
+                Default::default(),
+            ));
+            handle.restore(session);
+            assert_eq!(handle.step_parallelism(), want, "a batch of {count}");
+        }
     }
 
     #[test]
