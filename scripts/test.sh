@@ -19,8 +19,14 @@ cargo test --workspace
 step "fuzz: each cargo-fuzz target for 20 s from the example corpus (docs/FUZZING.md)"
 ./scripts/fuzz.sh --seconds 20
 
-step "release-mode determinism and legacy agreement"
-cargo test --release -p octopus-sim --test env --test legacy_agreement
+# Each compiled copy of the kernels (OCTOPUS_SIMD caps the one that runs; a level the processor
+# lacks means the widest it has), so that the copies a machine does not pick by default are
+# pinned by the same trajectories as the one it does.
+for level in portable avx2 avx512; do
+  step "release mode, kernels at OCTOPUS_SIMD=$level: determinism, legacy agreement, golden, pruning, batches, no allocation"
+  OCTOPUS_SIMD=$level cargo test --release -p octopus-sim --lib \
+    --test env --test legacy_agreement --test golden --test pruning --test batch --test no_alloc
+done
 
 step "build the server binary (release)"
 cargo build --release -p octopus-cli

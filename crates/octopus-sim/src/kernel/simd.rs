@@ -121,8 +121,10 @@ mod tests {
     }
 
     #[test]
-    fn the_selected_level_never_exceeds_what_the_processor_has() {
-        assert!(Simd::selected() <= Simd::supported());
+    fn the_selected_level_is_the_processors_capped_by_the_environment() {
+        let cap = Simd::env_cap().expect("OCTOPUS_SIMD names no level");
+        let want = cap.map_or(Simd::supported(), |c| c.min(Simd::supported()));
+        assert_eq!(Simd::selected(), want);
         assert!(Simd::Portable < Simd::Avx2 && Simd::Avx2 < Simd::Avx512);
     }
 }
