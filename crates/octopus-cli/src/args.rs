@@ -24,7 +24,15 @@ use std::time::Duration;
 
 /// The octopus arm: a networked 2-D arm simulation for reinforcement learning.
 #[derive(Debug, Parser)]
-#[command(name = "octopus", version, about, long_about = None)]
+#[command(
+    name = "octopus",
+    version,
+    about,
+    long_about = None,
+    after_help = "Environment: OCTOPUS_SIMD=portable|avx2|avx512 caps which compiled copy of the \
+                  force kernels runs (default: the widest the processor has; all give the same \
+                  bits)."
+)]
 pub struct Cli {
     /// What to do.
     #[command(subcommand)]

@@ -225,6 +225,9 @@ fn an_unknown_simd_cap_is_a_usage_error() {
         .output()
         .expect("run");
     assert_eq!(out.status.code(), Some(0), "names are read case-blind");
+    let help = octopus().arg("--help").output().expect("run");
+    let help = String::from_utf8_lossy(&help.stdout);
+    assert!(help.contains("OCTOPUS_SIMD=portable|avx2|avx512"), "{help}");
 }
 
 #[test]
