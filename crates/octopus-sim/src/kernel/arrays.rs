@@ -7,12 +7,9 @@
 //! the operations it goes through in the observation's layout, so an integrator that treats
 //! entries one by one gives the same bits in both.
 
-#[cfg(target_arch = "x86_64")]
-use super::lanes::Avx;
-use super::lanes::V4;
 use super::lanes::{quads, quads_mut, Lane};
 use super::repulsion::Scan;
-use super::simd::Simd;
+use super::simd::simd_method;
 use super::vector::CoordinateRun;
 use super::ArmKernel;
 use crate::forces::Base;
@@ -86,47 +83,11 @@ impl ArmKernel {
         self.ladder.set_activation(activation);
     }
 
-    /// Writes `f(z)` into `dz`, both in the kernel's layout, with the activations last set;
-    /// `active` as in [`derivative`](ArmKernel::derivative).
-    pub fn derivative_arrays(&mut self, base: &Base, active: &[bool], z: &[f64], dz: &mut [f64]) {
-        // SAFETY (both blocks): as in `derivative`, `self.simd` is at most what the
-        // processor supports.
-        #[allow(unsafe_code)]
-        match self.simd {
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx512 => unsafe { self.derivative_arrays_avx512(base, active, z, dz) },
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx2 => unsafe { self.derivative_arrays_avx2(base, active, z, dz) },
-            _ => self.evaluate_arrays::<V4>(base, active, z, dz),
-        }
-    }
-
-    /// [`evaluate_arrays`](Self::evaluate_arrays) compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn derivative_arrays_avx2(
-        &mut self,
-        base: &Base,
-        active: &[bool],
-        z: &[f64],
-        dz: &mut [f64],
-    ) {
-        self.evaluate_arrays::<Avx>(base, active, z, dz)
-    }
-
-    /// [`evaluate_arrays`](Self::evaluate_arrays) compiled for AVX2 with AVX-512 registers.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,avx512f,avx512vl")]
-    #[allow(unsafe_code)]
-    unsafe fn derivative_arrays_avx512(
-        &mut self,
-        base: &Base,
-        active: &[bool],
-        z: &[f64],
-        dz: &mut [f64],
-    ) {
-        self.evaluate_arrays::<Avx>(base, active, z, dz)
+    simd_method! {
+        /// Writes `f(z)` into `dz`, both in the kernel's layout, with the activations last
+        /// set; `active` as in [`derivative`](ArmKernel::derivative).
+        pub fn derivative_arrays(&mut self, base: &Base, active: &[bool], z: &[f64], dz: &mut [f64])
+            => evaluate_arrays, copies derivative_arrays_avx2, derivative_arrays_avx512
     }
 
     #[inline(always)]

@@ -10,11 +10,9 @@
 //! pairs, each arm with its own [`Sweep`] state.
 
 use super::compartment::{compartment, node, Coeff, Corners, Side, Terms, Tip};
-#[cfg(target_arch = "x86_64")]
-use super::lanes::Avx;
-use super::lanes::{quads, quads_mut, Lane, V4};
+use super::lanes::{quads, quads_mut, Lane};
 use super::repulsion::Scan;
-use super::simd::Simd;
+use super::simd::{simd_method, Simd};
 use super::sweep::{Points, Sweep, SweepParams};
 use super::vector::CoordinateRun;
 use super::ArmKernel;
@@ -178,47 +176,11 @@ impl EnvsKernel {
         &self.runs
     }
 
-    /// Writes `f(y)` into `dy` for the four arms of a group (both `[entry][lane]`), with the
-    /// activations and food in `s`.
-    pub fn derivative(&self, s: &mut Scratch, sweeps: &mut Sweeps, y: &[f64], dy: &mut [f64]) {
-        // SAFETY (both blocks): `self.simd` is the single kernel's, at most what the processor
-        // supports, which is all a function compiled with those features requires.
-        #[allow(unsafe_code)]
-        match self.simd {
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx512 => unsafe { self.derivative_avx512(s, sweeps, y, dy) },
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx2 => unsafe { self.derivative_avx2(s, sweeps, y, dy) },
-            _ => self.evaluate::<V4>(s, sweeps, y, dy),
-        }
-    }
-
-    /// [`evaluate`](Self::evaluate) compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn derivative_avx2(
-        &self,
-        s: &mut Scratch,
-        sweeps: &mut Sweeps,
-        y: &[f64],
-        dy: &mut [f64],
-    ) {
-        self.evaluate::<Avx>(s, sweeps, y, dy)
-    }
-
-    /// [`evaluate`](Self::evaluate) compiled for AVX2 with AVX-512 registers.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,avx512f,avx512vl")]
-    #[allow(unsafe_code)]
-    unsafe fn derivative_avx512(
-        &self,
-        s: &mut Scratch,
-        sweeps: &mut Sweeps,
-        y: &[f64],
-        dy: &mut [f64],
-    ) {
-        self.evaluate::<Avx>(s, sweeps, y, dy)
+    simd_method! {
+        /// Writes `f(y)` into `dy` for the four arms of a group (both `[entry][lane]`), with
+        /// the activations and food in `s`.
+        pub fn derivative(&self, s: &mut Scratch, sweeps: &mut Sweeps, y: &[f64], dy: &mut [f64])
+            => evaluate, copies derivative_avx2, derivative_avx512
     }
 
     #[inline(always)]

@@ -56,11 +56,9 @@ use crate::math::Vec2;
 use vector::CoordinateRun;
 
 use ladder::Ladder;
-#[cfg(target_arch = "x86_64")]
-use lanes::Avx;
-use lanes::{Lane, V4};
+use lanes::Lane;
 use repulsion::{Scan, SweepRepulsion};
-use simd::Simd;
+use simd::{simd_method, Simd};
 use weight::Weight;
 
 /// Positions, velocities and accumulated forces of every particle, as padded arrays: upper
@@ -239,27 +237,17 @@ impl ArmKernel {
         Some(k)
     }
 
-    /// Writes `f(y)` into `dy`; `active` (indexed like the reference's particles) says which
-    /// food has not been eaten.
-    pub fn derivative(
-        &mut self,
-        base: &Base,
-        active: &[bool],
-        activation: &[f64],
-        y: &[f64],
-        dy: &mut [f64],
-    ) {
-        // SAFETY (both blocks): `self.simd` is at most `Simd::supported()`, so the processor
-        // has the features the function is compiled for, which is all such a function
-        // requires of its caller.
-        #[allow(unsafe_code)]
-        match self.simd {
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx512 => unsafe { self.derivative_avx512(base, active, activation, y, dy) },
-            #[cfg(target_arch = "x86_64")]
-            Simd::Avx2 => unsafe { self.derivative_avx2(base, active, activation, y, dy) },
-            _ => self.evaluate::<V4>(base, active, activation, y, dy),
-        }
+    simd_method! {
+        /// Writes `f(y)` into `dy`; `active` (indexed like the reference's particles) says
+        /// which food has not been eaten.
+        pub fn derivative(
+            &mut self,
+            base: &Base,
+            active: &[bool],
+            activation: &[f64],
+            y: &[f64],
+            dy: &mut [f64],
+        ) => evaluate, copies derivative_avx2, derivative_avx512
     }
 
     /// Runs the copy of the kernels `simd`, or the widest the processor has below it (for
@@ -267,36 +255,6 @@ impl ArmKernel {
     #[cfg(test)]
     pub fn set_simd(&mut self, simd: Simd) {
         self.simd = simd.min(Simd::supported());
-    }
-
-    /// [`evaluate`](Self::evaluate) compiled for AVX2.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[allow(unsafe_code)]
-    unsafe fn derivative_avx2(
-        &mut self,
-        base: &Base,
-        active: &[bool],
-        activation: &[f64],
-        y: &[f64],
-        dy: &mut [f64],
-    ) {
-        self.evaluate::<Avx>(base, active, activation, y, dy)
-    }
-
-    /// [`evaluate`](Self::evaluate) compiled for AVX2 with AVX-512 registers.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,avx512f,avx512vl")]
-    #[allow(unsafe_code)]
-    unsafe fn derivative_avx512(
-        &mut self,
-        base: &Base,
-        active: &[bool],
-        activation: &[f64],
-        y: &[f64],
-        dy: &mut [f64],
-    ) {
-        self.evaluate::<Avx>(base, active, activation, y, dy)
     }
 
     #[inline(always)]

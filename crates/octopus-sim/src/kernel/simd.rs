@@ -105,6 +105,60 @@ impl FromStr for Simd {
     }
 }
 
+/// Defines a kernel method that runs the generic `$body::<L>` at the receiver's [`Simd`]
+/// level (its field `simd`), with the lane type and target features of that level, and the
+/// two feature-compiled copies it calls (`$avx2`, `$avx512`). One definition per kernel entry
+/// point, so the copies cannot drift apart and a further level is added here once.
+macro_rules! simd_method {
+    (@copies $s:tt, $body:ident, $avx2:ident, $avx512:ident, ($($recv:tt)*), ($($arg:ident: $ty:ty),*)) => {
+        /// The method's body compiled for AVX2.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2")]
+        #[allow(unsafe_code)]
+        unsafe fn $avx2($($recv)*, $($arg: $ty),*) {
+            $s.$body::<$crate::kernel::lanes::Avx>($($arg),*)
+        }
+
+        /// The method's body compiled for AVX2 with AVX-512's registers.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,avx512f,avx512vl")]
+        #[allow(unsafe_code)]
+        unsafe fn $avx512($($recv)*, $($arg: $ty),*) {
+            $s.$body::<$crate::kernel::lanes::Avx>($($arg),*)
+        }
+    };
+    (@dispatch $s:tt, $body:ident, $avx2:ident, $avx512:ident, ($($arg:ident),*)) => {
+        // SAFETY (both blocks): the receiver's `simd` is at most `Simd::supported()`, so the processor
+        // has the features the copy is compiled for, which is all such a function requires
+        // of its caller.
+        #[allow(unsafe_code)]
+        match $s.simd {
+            #[cfg(target_arch = "x86_64")]
+            $crate::kernel::simd::Simd::Avx512 => unsafe { $s.$avx512($($arg),*) },
+            #[cfg(target_arch = "x86_64")]
+            $crate::kernel::simd::Simd::Avx2 => unsafe { $s.$avx2($($arg),*) },
+            _ => $s.$body::<$crate::kernel::lanes::V4>($($arg),*),
+        }
+    };
+    ($(#[$doc:meta])* $vis:vis fn $name:ident(&mut self $(, $arg:ident: $ty:ty)* $(,)?)
+        => $body:ident, copies $avx2:ident, $avx512:ident) => {
+        $(#[$doc])*
+        $vis fn $name(&mut self, $($arg: $ty),*) {
+            simd_method!(@dispatch self, $body, $avx2, $avx512, ($($arg),*))
+        }
+        simd_method!(@copies self, $body, $avx2, $avx512, (&mut self), ($($arg: $ty),*));
+    };
+    ($(#[$doc:meta])* $vis:vis fn $name:ident(&self $(, $arg:ident: $ty:ty)* $(,)?)
+        => $body:ident, copies $avx2:ident, $avx512:ident) => {
+        $(#[$doc])*
+        $vis fn $name(&self, $($arg: $ty),*) {
+            simd_method!(@dispatch self, $body, $avx2, $avx512, ($($arg),*))
+        }
+        simd_method!(@copies self, $body, $avx2, $avx512, (&self), ($($arg: $ty),*));
+    };
+}
+pub(crate) use simd_method;
+
 #[cfg(test)]
 mod tests {
     use super::*;
