@@ -27,6 +27,11 @@ const CLONE_BYTES_PER_ELEMENT: u64 = 136;
 const FRESH_BYTES_PER_ELEMENT: u64 = 400;
 /// Extra heap bytes of a freshly built env that do not grow with the state.
 const FRESH_BASE_BYTES: u64 = 8 * 1024;
+/// Heap bytes of the step report an [`EnvBatch`](crate::EnvBatch) keeps per environment
+/// (its outcome, whose lists have room for every piece of food or target).
+const REPORT_BYTES: u64 = 512;
+/// Environments of one SIMD lane group of an [`EnvBatch`](crate::EnvBatch).
+const LANE_GROUP: usize = crate::kernel::envs::LANES;
 /// Reference nanoseconds of one derivative evaluation: a fixed part and a part per particle.
 const EVALUATION_NS: f64 = 250.0;
 /// See [`EVALUATION_NS`].
@@ -53,6 +58,9 @@ pub struct EnvCost {
     pub fresh_bytes: u64,
     /// Heap bytes of a clone of a built env (what each further env of a batch adds).
     pub clone_bytes: u64,
+    /// Environments an [`EnvBatch`](crate::EnvBatch) of the scene allocates room for at a
+    /// time: a lane group (4) when its integrator runs in lanes, else 1.
+    pub batch_group: usize,
     /// Integrator steps of one action (nominal, for an adaptive integrator).
     pub integrator_steps_per_action: u32,
     /// The most integrator steps one action can take (an adaptive integrator may take far
@@ -99,6 +107,7 @@ impl EnvCost {
         let ns_per_integrator_step = method.ns_per_step;
         let max_integrator_steps_per_action = method.max_steps_per_action;
         EnvCost {
+            batch_group: if arrays { LANE_GROUP } else { 1 },
             state_len: layout.state_len(),
             observation_len: layout.state_len() + appended as usize,
             action_len: 3 * layout.compartments,
@@ -114,6 +123,14 @@ impl EnvCost {
     /// Heap bytes of `count` envs made as a batch is: one built, the others cloned from it.
     pub fn batch_bytes(&self, count: usize) -> u64 {
         self.fresh_bytes + self.clone_bytes * (count.max(1) as u64 - 1)
+    }
+
+    /// Heap bytes of an [`EnvBatch`](crate::EnvBatch) of `count` environments: its template
+    /// env (built), and per environment, rounded up to whole lane groups, no more than a
+    /// clone holds (the lanes share the kernels and keep one state each) and its step report.
+    pub fn env_batch_bytes(&self, count: usize) -> u64 {
+        let room = count.max(1).div_ceil(self.batch_group) * self.batch_group;
+        self.fresh_bytes + room as u64 * (self.clone_bytes + REPORT_BYTES)
     }
 
     /// Reference nanoseconds of one action at the nominal integrator step count.

@@ -57,6 +57,9 @@ enum Mode {
     Slices(u32),
     /// Chunks of this many environments.
     Chunks(usize),
+    /// Chunks of this many environments, the last first, each found anew with `nth` for
+    /// every slice of 3 integrator steps (as a scheduler that owns the batch does).
+    NthChunkSlices(usize),
 }
 
 fn bits(v: &[f64]) -> Vec<u64> {
@@ -101,6 +104,22 @@ fn agree(scene: &Scene, n: usize, actions: usize, seed: u64, mode: Mode) -> Seen
                     let r = chunk.envs();
                     chunk.step(&flat[r.start * a..r.end * a]).unwrap();
                 }
+            }
+            Mode::NthChunkSlices(c) => {
+                let count = batch.chunks_mut(c).len();
+                for k in (0..count).rev() {
+                    let mut chunk = batch.chunks_mut(c).nth(k).unwrap();
+                    let r = chunk.envs();
+                    chunk.begin_step(&flat[r.start * a..r.end * a]).unwrap();
+                    loop {
+                        let mut chunk = batch.chunks_mut(c).nth(k).unwrap();
+                        assert_eq!(chunk.envs(), r, "{name}: chunk {k} found again");
+                        if chunk.continue_step(3).unwrap() {
+                            break;
+                        }
+                    }
+                }
+                assert!(batch.chunks_mut(c).nth(count).is_none());
             }
         }
         for i in 0..n {
@@ -251,6 +270,8 @@ fn slices_and_chunks_change_nothing() {
     agree(scene, 9, 60, 7, Mode::Slices(7));
     agree(scene, 9, 60, 8, Mode::Chunks(4));
     agree(&scenes()[4], 5, 60, 9, Mode::Chunks(1));
+    agree(scene, 11, 60, 10, Mode::NthChunkSlices(4));
+    agree(&scenes()[0], 9, 40, 11, Mode::NthChunkSlices(8));
 }
 
 #[test]
@@ -294,4 +315,37 @@ fn refusals_change_nothing() {
     assert_eq!(batch.observations(), &before[..]);
     assert_eq!(batch.status(2), EpisodeStatus::Over);
     assert!(batch.reset(7, None, &ResetOptions::default()).is_err());
+}
+
+#[test]
+fn an_ended_episode_waits_for_a_reset() {
+    for method in [IntegratorKind::Rk4, IntegratorKind::Dopri5] {
+        let mut scene = Scene::builtin("food").unwrap();
+        scene.integrator.method = method;
+        let mut batch = EnvBatch::new(scene, 6).unwrap();
+        for i in 1..6 {
+            batch
+                .reset(i, Some(i as u64), &ResetOptions::default())
+                .unwrap();
+        }
+        let a = batch.spec().action_space.len();
+        let actions = vec![0.5; 6 * a];
+        batch.begin_step(&actions).unwrap();
+        assert!(!batch.continue_step(1).unwrap(), "{method:?}");
+        let before = batch.observation(5).to_vec();
+        // Ending one abandons the step under way: the others' episodes end with it.
+        batch.end_episode(5);
+        assert_eq!(batch.observation(5), &before[..], "{method:?}");
+        for i in 1..6 {
+            assert_eq!(batch.status(i), EpisodeStatus::Over, "{method:?} env {i}");
+        }
+        batch.end_episode(0);
+        assert_eq!(batch.status(0), EpisodeStatus::NotStarted, "{method:?}");
+        batch.reset(2, None, &ResetOptions::default()).unwrap();
+        batch.step(&actions).unwrap();
+        assert!(batch.outcome(2).is_some(), "{method:?}");
+        assert!(batch.outcome(3).is_none(), "{method:?}");
+        batch.end_episode(2);
+        assert_eq!(batch.status(2), EpisodeStatus::Over, "{method:?}");
+    }
 }

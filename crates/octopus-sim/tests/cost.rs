@@ -7,7 +7,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicI64, Ordering};
 
 use octopus_sim::scene::IntegratorKind;
-use octopus_sim::{Env, EnvCost, ResetOptions, Scene};
+use octopus_sim::{Env, EnvBatch, EnvCost, ResetOptions, Scene};
 
 struct Counting;
 
@@ -59,6 +59,24 @@ fn measure(scene: &Scene, steps: usize) -> (u64, u64) {
     (fresh as u64, clone as u64)
 }
 
+/// Bytes an `EnvBatch` of `n` holds after every environment was reset and took a few steps.
+fn measure_batch(scene: &Scene, n: usize, steps: usize) -> u64 {
+    let before = live();
+    let mut batch = EnvBatch::new(scene.clone(), n).unwrap();
+    for i in 0..n {
+        batch
+            .reset(i, Some(i as u64), &ResetOptions::default())
+            .unwrap();
+    }
+    let action = vec![0.6; n * batch.spec().action_space.len()];
+    for _ in 0..steps {
+        batch.step(&action).unwrap();
+    }
+    let bytes = live() - before;
+    drop(batch);
+    bytes as u64
+}
+
 // NOTE: one test, not many: the counter is global and the harness runs tests in parallel.
 #[test]
 fn the_memory_model_is_a_close_upper_bound() {
@@ -100,6 +118,23 @@ fn the_memory_model_is_a_close_upper_bound() {
         ] {
             if model < real || model > 2 * real + 16 * 1024 {
                 failures.push(format!("{label} {what}: measured {real}, model {model}"));
+            }
+        }
+        // Batches: one lane group, a partial second one, several; the smallest arms hold so
+        // little per environment that the fixed part of a lone env's model dominates (16 KiB
+        // of slack per lane of room).
+        for n in [1, 4, 5, 32] {
+            let real = measure_batch(scene, n, 3);
+            let model = est.env_batch_bytes(n);
+            println!(
+                "{label:28} batch of {n:>2} {real:>10} est {model:>10} ({:.2}x)",
+                model as f64 / real as f64
+            );
+            let room = n.div_ceil(4) as u64 * 4;
+            if model < real || model > 2 * real + 16 * 1024 * room {
+                failures.push(format!(
+                    "{label} batch of {n}: measured {real}, model {model}"
+                ));
             }
         }
     }

@@ -75,6 +75,19 @@ impl<'a> Iterator for ChunksMut<'a> {
         Some(chunk)
     }
 
+    /// Skips `n` chunks at once (a scheduler that steps chunk `k` of a batch in slices
+    /// asks for it anew each slice).
+    fn nth(&mut self, n: usize) -> Option<BatchChunk<'a>> {
+        let skip = n.saturating_mul(self.per).min(self.groups.len());
+        let len = (skip * LANES).min(self.left);
+        let d = self.shared.obs_len;
+        self.groups = &mut std::mem::take(&mut self.groups)[skip..];
+        self.obs = &mut std::mem::take(&mut self.obs)[len * d..];
+        self.first += len;
+        self.left -= len;
+        self.next()
+    }
+
     fn size_hint(&self) -> (usize, Option<usize>) {
         let n = self.groups.len().div_ceil(self.per);
         (n, Some(n))

@@ -354,6 +354,21 @@ impl Group {
         Ok(())
     }
 
+    /// Ends environment `i`'s episode now (see [`Env::end_episode`]): a running episode is
+    /// over and waits for a reset. Call it between steps (a step under way is abandoned
+    /// with [`abandon`](Self::abandon) first).
+    pub fn end_episode(&mut self, i: usize) {
+        match self {
+            Group::Lanes(g) => {
+                let e = &mut g.envs[i];
+                if e.episode.status == EpisodeStatus::Running {
+                    e.episode.status = EpisodeStatus::Over;
+                }
+            }
+            Group::Each(v) => v[i].env.end_episode(),
+        }
+    }
+
     /// Derivative evaluations made so far by the group's integrators.
     pub fn evaluations(&self) -> u64 {
         match self {

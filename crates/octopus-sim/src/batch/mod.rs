@@ -217,6 +217,14 @@ impl EnvBatch {
         self.all().abandon_step()
     }
 
+    /// Ends environment `i`'s episode now, as [`Env::end_episode`] does (e.g. after a step
+    /// of several chunks was cut off part-way): a running episode is over and waits for
+    /// [`reset`](EnvBatch::reset). A step under way is abandoned first.
+    pub fn end_episode(&mut self, i: usize) {
+        self.abandon_step();
+        self.groups[i / LANES].end_episode(i % LANES);
+    }
+
     /// Derivative evaluations made so far (one per group of lanes, or per environment stepped
     /// alone), for benchmarks.
     pub fn evaluations(&self) -> u64 {
