@@ -5,24 +5,77 @@
 //! request first, and [`Batch`] checks every environment's episode before
 //! touching any, so an error reply leaves every environment as it was.
 //!
-//! A step is divided into [`StepPart`]s, contiguous runs of environments that
-//! the executor runs in parallel (one per CPU slot) and in slices, so a big
-//! batch neither holds a worker for long nor keeps other sessions waiting;
-//! each part also writes its environments' observations as JSON, so
-//! serialising the bulk of the reply is not left to one thread.
+//! The environments live in *blocks*, [`EnvBatch`]es of consecutive environments that step
+//! four at a time as the SIMD lanes of one evaluation (the simulation's batch layout, same
+//! bits as stepping each alone; a partial last group, and every group of a scene whose
+//! integrator does not run in lanes, steps its environments one after another). The blocks are planned at `make` ([`plan`]): at least one
+//! per CPU slot (so a step can keep every slot busy) and each within [`BLOCK_BYTES`] (so
+//! building one is a bounded piece of work). A step moves the blocks into [`StepPart`]s, one
+//! per slot, that the executor runs in parallel and in slices of one lane group, so a big
+//! batch neither holds a worker for long nor keeps other sessions waiting; each part also
+//! writes its environments' observations as JSON, so serialising the bulk of the reply is not
+//! left to one thread.
 
 use crate::exec::{CpuBudget, Work};
 use octopus_protocol::encoding::{Encoding, Observations};
 use octopus_protocol::{encode_observation, AutoresetMode, BatchStepInfo, BatchStepReply};
 use octopus_protocol::{ErrorCode, ProtoError};
-use octopus_sim::{Env, EnvSpec, EpisodeStatus, ResetInfo, ResetOptions, Scene, StepInfo};
+use octopus_sim::{
+    BatchError, EnvBatch, EnvCost, EnvSpec, EpisodeStatus, ResetInfo, ResetOptions, Scene, StepInfo,
+};
 use serde_json::value::RawValue;
 use std::time::Instant;
+
+/// The most bytes one block is planned to hold (by [`EnvCost::env_batch_bytes`]): a block
+/// is built in one piece of work, and each holds its own copy of the scene's compiled model
+/// (a fresh environment), so blocks are few and big but their building stays within tens of
+/// milliseconds.
+pub const BLOCK_BYTES: u64 = 64 << 20;
+
+/// The block sizes of a batch of `count` environments of a scene that costs `cost`, on an
+/// executor of `slots` CPU slots: whole lane groups, at least one block per slot while there
+/// are groups to share (a multiple of `slots` blocks, so parts get equal shares), each within
+/// [`BLOCK_BYTES`].
+pub fn plan(count: usize, slots: usize, cost: &EnvCost) -> Vec<usize> {
+    let count = count.max(1);
+    let slots = slots.max(1);
+    let group = cost.batch_group.max(1);
+    let groups = count.div_ceil(group);
+    // Each block holds a fresh environment besides its lane groups.
+    let per_group = cost.env_batch_bytes(group) - cost.fresh_bytes;
+    let fit = BLOCK_BYTES.saturating_sub(cost.fresh_bytes) / per_group.max(1);
+    let fit = usize::try_from(fit).unwrap_or(usize::MAX).max(1);
+    let by_bytes = groups.div_ceil(fit);
+    let blocks = by_bytes
+        .max(slots)
+        .div_ceil(slots)
+        .saturating_mul(slots)
+        .clamp(1, groups);
+    // Shares of groups that differ by at most one; the last block has the partial group.
+    let mut sizes: Vec<usize> = (0..blocks)
+        .map(|j| (groups / blocks + usize::from(j < groups % blocks)) * group)
+        .collect();
+    let shortfall = groups * group - count;
+    *sizes.last_mut().expect("at least one block") -= shortfall;
+    sizes
+}
+
+/// The heap bytes of the blocks of [`plan`]`(count, slots, cost)`.
+pub fn bytes(count: usize, slots: usize, cost: &EnvCost) -> u64 {
+    plan(count, slots, cost)
+        .into_iter()
+        .map(|n| cost.env_batch_bytes(n))
+        .sum()
+}
 
 /// The environments of a batched session.
 #[derive(Debug)]
 pub struct Batch {
-    envs: Vec<Env>,
+    /// Consecutive runs of environments, in index order (none while a step has them).
+    blocks: Vec<EnvBatch>,
+    len: usize,
+    /// The blocks' spec (kept here, as the blocks leave while a step runs).
+    spec: Box<EnvSpec>,
     autoreset: AutoresetMode,
     encoding: Encoding,
 }
@@ -31,33 +84,43 @@ pub struct Batch {
 #[derive(Debug, thiserror::Error)]
 enum StepError {
     #[error("{0}")]
-    Env(#[from] octopus_sim::EnvError),
+    Batch(#[from] BatchError),
     #[error("{}", .0.message)]
     Encode(ProtoError),
+    #[error("environment {0} ran but has no outcome")]
+    NoOutcome(usize),
 }
 
 impl Batch {
-    /// `count` (at least 1) fresh environments of `scene`, whose replies
-    /// use `encoding`.
+    /// `count` (at least 1) fresh environments of `scene` in the blocks of [`plan`] for
+    /// `slots` CPU slots, whose replies use `encoding` (built at once: `make` builds the
+    /// blocks in slices and gives them to [`Batch::from_blocks`]).
     pub fn new(
         scene: Scene,
         count: usize,
+        slots: usize,
         autoreset: AutoresetMode,
         encoding: Encoding,
     ) -> Result<Batch, octopus_sim::SceneError> {
-        let first = Env::new(scene)?;
-        // A fresh environment is pure data, so copies of it are exactly what
-        // `Env::new` would build again, without validating the scene N times.
-        let mut envs = vec![first.clone(); count.saturating_sub(1)];
-        envs.push(first);
-        Ok(Batch::from_envs(envs, autoreset, encoding))
+        let blocks = plan(count, slots, &EnvCost::of(&scene))
+            .into_iter()
+            .map(|n| EnvBatch::new(scene.clone(), n))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(Batch::from_blocks(blocks, autoreset, encoding))
     }
 
-    /// A batch of `envs` (at least one, all of one scene, none stepped yet).
-    pub fn from_envs(envs: Vec<Env>, autoreset: AutoresetMode, encoding: Encoding) -> Batch {
-        assert!(!envs.is_empty(), "a batch has at least one environment");
+    /// A batch of `blocks` (at least one, all of one scene, none stepped yet), in index
+    /// order.
+    pub fn from_blocks(
+        blocks: Vec<EnvBatch>,
+        autoreset: AutoresetMode,
+        encoding: Encoding,
+    ) -> Batch {
+        assert!(!blocks.is_empty(), "a batch has at least one environment");
         Batch {
-            envs,
+            len: blocks.iter().map(EnvBatch::len).sum(),
+            spec: Box::new(blocks[0].spec().clone()),
+            blocks,
             autoreset,
             encoding,
         }
@@ -65,17 +128,17 @@ impl Batch {
 
     /// The number of environments.
     pub fn len(&self) -> usize {
-        self.envs.len()
+        self.len
     }
 
     /// Whether the batch is empty (never, for a batch made by `make`).
     pub fn is_empty(&self) -> bool {
-        self.envs.is_empty()
+        self.len == 0
     }
 
     /// The spec shared by every environment.
     pub fn spec(&self) -> &EnvSpec {
-        self.envs[0].spec()
+        &self.spec
     }
 
     /// The autoreset mode.
@@ -83,20 +146,49 @@ impl Batch {
         self.autoreset
     }
 
-    /// The environments, in index order.
-    pub fn envs(&self) -> &[Env] {
-        &self.envs
-    }
-
     /// The encoding of the batch's replies.
     pub fn encoding(&self) -> Encoding {
         self.encoding
     }
 
+    /// The blocks the environments live in, in index order.
+    pub fn blocks(&self) -> &[EnvBatch] {
+        &self.blocks
+    }
+
+    /// How many parts a step on `slots` CPU slots runs in (and so keeps busy).
+    pub fn parts(&self, slots: usize) -> usize {
+        self.blocks.len().clamp(1, slots.max(1))
+    }
+
+    /// Every environment's observation, in index order.
+    fn rows(&self) -> Vec<&[f64]> {
+        self.blocks
+            .iter()
+            .flat_map(|b| (0..b.len()).map(move |i| b.observation(i)))
+            .collect()
+    }
+
     /// Every environment's current observation, in the batch's encoding.
     pub fn observations(&self) -> Result<Observations, ProtoError> {
-        self.encoding
-            .observations(self.envs.iter().map(|e| e.observation()))
+        self.encoding.observations(self.rows().into_iter())
+    }
+
+    /// The block of environment `i` and its index there.
+    fn locate(&self, mut i: usize) -> (usize, usize) {
+        for (b, block) in self.blocks.iter().enumerate() {
+            if i < block.len() {
+                return (b, i);
+            }
+            i -= block.len();
+        }
+        unreachable!("environment index past the batch's end")
+    }
+
+    /// Environment `i`'s episode status.
+    fn status(&self, i: usize) -> EpisodeStatus {
+        let (b, k) = self.locate(i);
+        self.blocks[b].status(k)
     }
 
     /// Resets environment `i` with `seeds[i]` (`None` = keep its seed in
@@ -108,7 +200,7 @@ impl Batch {
         mask: Option<&[bool]>,
         options: &ResetOptions,
     ) -> Result<Vec<Option<ResetInfo>>, ProtoError> {
-        let n = self.envs.len();
+        let n = self.len;
         if seeds.len() != n {
             return Err(ProtoError::bad_request(format!(
                 "seeds has {} entries, expected {n} (one per environment)",
@@ -122,30 +214,42 @@ impl Batch {
         let Some(first) = (0..n).find(|&i| chosen(i)) else {
             return Ok(vec![None; n]);
         };
-        // Whether options fit depends only on the scene, which all share:
-        // try them on a copy of the first chosen environment so that a
-        // refusal changes nothing, then the others cannot fail.
-        let mut probe = self.envs[first].clone();
-        let first_info = probe.reset(seeds[first], options)?;
-        self.envs[first] = probe;
-        let rest = self.run(first + 1, |env, i| {
-            if chosen(i) {
-                env.reset(seeds[i], options).map(Some)
-            } else {
-                Ok(None)
-            }
-        })?;
+        // Whether options fit depends only on the scene, which all share, and a refused
+        // reset changes nothing: the first chosen environment's answer is everyone's.
+        let (b, k) = self.locate(first);
+        let first_info = self.blocks[b]
+            .reset(k, seeds[first], options)
+            .map_err(|e| match e {
+                BatchError::Env { source, .. } => ProtoError::from(source),
+                e => ProtoError::internal(format!("resetting environment {first}: {e}")),
+            })?;
         let mut infos = vec![None; first];
         infos.push(Some(first_info));
-        infos.extend(rest);
+        let mut i = 0;
+        for block in &mut self.blocks {
+            for k in 0..block.len() {
+                if i > first {
+                    let info = chosen(i)
+                        .then(|| block.reset(k, seeds[i], options))
+                        .transpose()
+                        .map_err(|e| {
+                            ProtoError::internal(format!(
+                                "environment {i} refused a reset that was checked                                  beforehand: {e}"
+                            ))
+                        })?;
+                    infos.push(info);
+                }
+                i += 1;
+            }
+        }
         Ok(infos)
     }
 
     /// Checks that every environment can take a step (the refusals of a batched `step`
     /// that depend on the episodes), before anything steps.
     pub fn check_step(&self) -> Result<(), ProtoError> {
-        for (i, env) in self.envs.iter().enumerate() {
-            match (env.status(), self.autoreset) {
+        for i in 0..self.len {
+            match (self.status(i), self.autoreset) {
                 // NOTE: a `same_step` environment is never over between
                 // steps; should one be, it is reset as in `next_step`.
                 (EpisodeStatus::Running, _)
@@ -160,8 +264,7 @@ impl Batch {
                     return Err(ProtoError::new(
                         ErrorCode::EpisodeOver,
                         format!(
-                            "the episode of environment {i} is over (terminated or truncated) \
-                             and autoreset is disabled: send reset to start new episodes"
+                            "the episode of environment {i} is over (terminated or truncated)                              and autoreset is disabled: send reset to start new episodes"
                         ),
                     ))
                 }
@@ -170,10 +273,11 @@ impl Batch {
         Ok(())
     }
 
-    /// Moves the environments out into at most `parts` parts that step them with
-    /// `actions` (checked, `A` values per environment), within `budget`, advancing
-    /// `per_call` integrator steps between looks at the clock. Give the parts' outputs,
-    /// in order, to [`Batch::join_step`].
+    /// Moves the blocks out into at most `parts` parts (see [`Batch::parts`]) that step them
+    /// with `actions` (checked, `A` values per environment), within `budget`, advancing
+    /// `per_call` integrator steps of one environment (shared among a lane group's
+    /// environments) between looks at the clock. Give the parts' outputs, in order, to
+    /// [`Batch::join_step`].
     ///
     /// With `next_step` autoreset an environment whose episode ended is reset instead and
     /// its action ignored; with `same_step` an environment whose episode this step ends is
@@ -185,27 +289,31 @@ impl Batch {
         budget: &CpuBudget,
         per_call: u32,
     ) -> Vec<StepPart> {
-        let n = self.envs.len();
-        let a = actions.len() / n.max(1);
-        let parts = parts.clamp(1, n.max(1));
-        let mut envs = std::mem::take(&mut self.envs);
+        let a = actions.len() / self.len.max(1);
+        let parts = self.parts(parts);
+        let mut blocks = std::mem::take(&mut self.blocks);
         let mut out = Vec::with_capacity(parts);
-        // Contiguous runs of sizes that differ by at most one, taken from the back.
-        let mut end = n;
+        // Contiguous runs of blocks, as many per part as can be (block sizes differ by at
+        // most the last one's shortfall), taken from the back.
+        let mut end = self.len;
         for p in (0..parts).rev() {
-            let size = n / parts + usize::from(p < n % parts);
+            let count = blocks.len() / (p + 1);
+            let mine = blocks.split_off(blocks.len() - count);
+            let size: usize = mine.iter().map(EnvBatch::len).sum();
             let start = end - size;
-            let chunk = envs.split_off(start);
             out.push(StepPart {
-                envs: chunk,
+                blocks: mine,
                 actions: actions[start * a..end * a].to_vec(),
                 a,
                 autoreset: self.autoreset,
                 encoding: self.encoding,
                 budget: budget.clone(),
                 per_call,
-                next: 0,
+                block: 0,
+                chunk: 0,
+                offset: 0,
                 begun: false,
+                was_over: Vec::new(),
                 steps: Vec::with_capacity(size),
                 error: None,
             });
@@ -215,14 +323,14 @@ impl Batch {
         out
     }
 
-    /// Puts the environments back from the parts' outputs (in the order
+    /// Puts the blocks back from the parts' outputs (in the order
     /// [`Batch::split_for_step`] gave the parts) and builds the reply.
     pub fn join_step(&mut self, outputs: Vec<PartOutput>) -> Result<BatchStepReply, StepFailure> {
         let mut cut = false;
         let mut failure = None;
         let mut steps = Vec::new();
         for out in outputs {
-            self.envs.extend(out.envs);
+            self.blocks.extend(out.blocks);
             cut |= out.cut;
             if let Some(e) = out.error {
                 failure.get_or_insert(e);
@@ -263,38 +371,9 @@ impl Batch {
     /// Ends every environment's episode (after a step cut off part-way, when some have
     /// stepped and others not).
     pub fn end_episodes(&mut self) {
-        for env in &mut self.envs {
-            env.end_episode();
+        for block in &mut self.blocks {
+            block.end_episodes();
         }
-    }
-
-    /// Runs `f(env, index)` on every environment from `from` on and collects the results
-    /// in index order.
-    ///
-    /// An error here is a bug: every refusal an environment can make was
-    /// checked before, and some environments may already have changed.
-    fn run<T, E, F>(&mut self, from: usize, f: F) -> Result<Vec<T>, ProtoError>
-    where
-        E: std::fmt::Display,
-        F: Fn(&mut Env, usize) -> Result<T, E>,
-    {
-        let results: Vec<Result<T, E>> = self.envs[from..]
-            .iter_mut()
-            .enumerate()
-            .map(|(i, env)| f(env, from + i))
-            .collect();
-        results
-            .into_iter()
-            .enumerate()
-            .map(|(i, r)| {
-                r.map_err(|e| {
-                    ProtoError::internal(format!(
-                        "environment {} refused an operation that was checked beforehand: {e}",
-                        from + i
-                    ))
-                })
-            })
-            .collect()
     }
 }
 
@@ -332,28 +411,36 @@ pub enum StepFailure {
     Failed(ProtoError),
 }
 
-/// A contiguous run of a batch's environments, stepped as sliced work.
+/// A contiguous run of a batch's blocks, stepped as sliced work a lane group at a time.
 #[derive(Debug)]
 pub struct StepPart {
-    envs: Vec<Env>,
+    blocks: Vec<EnvBatch>,
+    /// The part's environments' actions.
     actions: Vec<f64>,
     a: usize,
     autoreset: AutoresetMode,
     encoding: Encoding,
     budget: CpuBudget,
     per_call: u32,
-    /// The environment being stepped.
-    next: usize,
-    /// Whether its step has begun.
+    /// The block being stepped.
+    block: usize,
+    /// Its lane group being stepped (a chunk of [`EnvBatch::chunks_mut`]`(1)`).
+    chunk: usize,
+    /// The part's environments before that block.
+    offset: usize,
+    /// Whether the group's step has begun.
     begun: bool,
+    /// Which of the group's environments were over when its step began (they are reset
+    /// instead of stepped).
+    was_over: Vec<bool>,
     steps: Vec<EnvStep>,
     error: Option<ProtoError>,
 }
 
-/// What a [`StepPart`] gives back: its environments and what each step produced.
+/// What a [`StepPart`] gives back: its blocks and what each environment's step produced.
 #[derive(Debug)]
 pub struct PartOutput {
-    envs: Vec<Env>,
+    blocks: Vec<EnvBatch>,
     steps: Vec<EnvStep>,
     cut: bool,
     error: Option<ProtoError>,
@@ -362,49 +449,56 @@ pub struct PartOutput {
 impl StepPart {
     fn output(&mut self, cut: bool) -> PartOutput {
         PartOutput {
-            envs: std::mem::take(&mut self.envs),
+            blocks: std::mem::take(&mut self.blocks),
             steps: std::mem::take(&mut self.steps),
             cut,
             error: self.error.take(),
         }
     }
 
-    /// Works through the environments until done or `until`; true when done.
+    /// Gives up the lane group's step under way, if any.
+    fn abandon(&mut self) {
+        if self.begun {
+            if let Some(mut chunk) = self.blocks[self.block].chunks_mut(1).nth(self.chunk) {
+                chunk.abandon_step();
+            }
+            self.begun = false;
+        }
+    }
+
+    /// Works through the lane groups until done or `until`; true when done.
     fn advance(&mut self, until: Instant) -> Result<bool, StepError> {
-        while self.next < self.envs.len() {
-            let i = self.next;
-            let env = &mut self.envs[i];
+        while let Some(block) = self.blocks.get_mut(self.block) {
+            let Some(mut chunk) = block.chunks_mut(1).nth(self.chunk) else {
+                self.offset += block.len();
+                self.block += 1;
+                self.chunk = 0;
+                continue;
+            };
+            let envs = chunk.envs();
             if !self.begun {
-                if env.status() == EpisodeStatus::Over {
-                    self.steps.push(autoreset_instead(env, self.encoding)?);
-                    self.next += 1;
-                    continue;
-                }
-                env.begin_step(&self.actions[i * self.a..(i + 1) * self.a])?;
+                self.was_over.clear();
+                self.was_over
+                    .extend(envs.clone().map(|i| chunk.status(i) == EpisodeStatus::Over));
+                let at = (self.offset + envs.start) * self.a;
+                chunk.begin_step(&self.actions[at..at + envs.len() * self.a])?;
                 self.begun = true;
             }
-            if let Some(out) = env.continue_step(self.per_call)? {
+            let per_call = (self.per_call / envs.len() as u32).max(1);
+            if chunk.continue_step(per_call)? {
                 self.begun = false;
-                self.next += 1;
-                let mut info = BatchStepInfo {
-                    step: out.info,
-                    autoreset: None,
-                    final_observation: None,
-                };
-                if self.autoreset == AutoresetMode::SameStep && (out.terminated || out.truncated) {
-                    info.final_observation = Some(self.encoding.observation_of(env.observation()));
-                    info.autoreset = Some(env.reset(None, &ResetOptions::default())?);
+                self.chunk += 1;
+                for (i, &was_over) in envs.zip(&self.was_over) {
+                    let step = if was_over {
+                        autoreset_instead(block, i, self.encoding)?
+                    } else {
+                        finish(block, i, self.autoreset, self.encoding)?
+                    };
+                    self.steps.push(step);
                 }
-                self.steps.push((
-                    observation(env, self.encoding)?,
-                    out.reward,
-                    out.terminated,
-                    out.truncated,
-                    info,
-                ));
             }
             if Instant::now() >= until {
-                return Ok(self.next == self.envs.len());
+                return Ok(self.block == self.blocks.len());
             }
         }
         Ok(true)
@@ -417,9 +511,7 @@ impl Work for StepPart {
     fn slice(&mut self, until: Instant) -> Option<PartOutput> {
         if self.budget.spent() {
             // Another part used up the request's budget.
-            if self.begun {
-                self.envs[self.next].abandon_step();
-            }
+            self.abandon();
             return Some(self.output(true));
         }
         let budget = self.budget.clone();
@@ -427,13 +519,12 @@ impl Work for StepPart {
         match done {
             Ok(true) => Some(self.output(false)),
             Ok(false) if spent => {
-                if self.begun {
-                    self.envs[self.next].abandon_step();
-                }
+                self.abandon();
                 Some(self.output(true))
             }
             Ok(false) => None,
             Err(e) => {
+                self.abandon();
                 self.error = Some(ProtoError::internal(format!(
                     "an environment of the batch refused a step that was checked beforehand: {e}"
                 )));
@@ -443,10 +534,43 @@ impl Work for StepPart {
     }
 }
 
-/// What `next_step` autoreset does instead of a step for an environment whose episode
-/// ended (Gymnasium: reward 0, not terminated, not truncated, the reset's observation).
-fn autoreset_instead(env: &mut Env, encoding: Encoding) -> Result<EnvStep, StepError> {
-    let reset = env.reset(None, &ResetOptions::default())?;
+/// Environment `i` of `block` after its step: its outcome, and with `same_step` autoreset,
+/// the reset that follows an episode's end.
+fn finish(
+    block: &mut EnvBatch,
+    i: usize,
+    autoreset: AutoresetMode,
+    encoding: Encoding,
+) -> Result<EnvStep, StepError> {
+    let out = block.outcome(i).ok_or(StepError::NoOutcome(i))?;
+    let (reward, terminated, truncated) = (out.reward, out.terminated, out.truncated);
+    let mut info = BatchStepInfo {
+        step: out.info.clone(),
+        autoreset: None,
+        final_observation: None,
+    };
+    if autoreset == AutoresetMode::SameStep && (terminated || truncated) {
+        info.final_observation = Some(encoding.observation_of(block.observation(i)));
+        info.autoreset = Some(block.reset(i, None, &ResetOptions::default())?);
+    }
+    Ok((
+        observation(block.observation(i), encoding)?,
+        reward,
+        terminated,
+        truncated,
+        info,
+    ))
+}
+
+/// What `next_step` autoreset does instead of a step for environment `i` of `block`, whose
+/// episode had ended (Gymnasium: reward 0, not terminated, not truncated, the reset's
+/// observation). The environment sat the step out (an `EnvBatch` skips an ended episode).
+fn autoreset_instead(
+    block: &mut EnvBatch,
+    i: usize,
+    encoding: Encoding,
+) -> Result<EnvStep, StepError> {
+    let reset = block.reset(i, None, &ResetOptions::default())?;
     let info = BatchStepInfo {
         step: StepInfo {
             elapsed_steps: 0,
@@ -457,16 +581,113 @@ fn autoreset_instead(env: &mut Env, encoding: Encoding) -> Result<EnvStep, StepE
         autoreset: Some(reset),
         final_observation: None,
     };
-    Ok((observation(env, encoding)?, 0.0, false, false, info))
+    Ok((
+        observation(block.observation(i), encoding)?,
+        0.0,
+        false,
+        false,
+        info,
+    ))
 }
 
-/// The environment's observation, written as JSON on the worker that
-/// stepped it; `None` in a packed encoding.
-fn observation(env: &Env, encoding: Encoding) -> Result<Option<Box<RawValue>>, StepError> {
+/// An observation written as JSON on the worker that stepped it; `None` in a packed
+/// encoding.
+fn observation(obs: &[f64], encoding: Encoding) -> Result<Option<Box<RawValue>>, StepError> {
     if encoding.is_packed() {
         return Ok(None);
     }
-    encode_observation(env.observation())
-        .map(Some)
-        .map_err(StepError::Encode)
+    encode_observation(obs).map(Some).map_err(StepError::Encode)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use octopus_sim::scene::IntegratorKind;
+
+    fn cost(name: &str, method: IntegratorKind) -> EnvCost {
+        let mut scene = Scene::builtin(name).unwrap();
+        scene.integrator.method = method;
+        EnvCost::of(&scene)
+    }
+
+    #[test]
+    fn a_plan_gives_each_slot_whole_lane_groups() {
+        let food = cost("food", IntegratorKind::Rk4);
+        assert_eq!(food.batch_group, 4);
+        assert_eq!(plan(64, 2, &food), [32, 32]);
+        assert_eq!(plan(9, 2, &food), [8, 1]);
+        assert_eq!(plan(6, 2, &food), [4, 2]);
+        assert_eq!(plan(3, 2, &food), [3], "one lane group is not divided");
+        assert_eq!(plan(1, 2, &food), [1]);
+        assert_eq!(plan(64, 1, &food), [64]);
+        assert_eq!(plan(256, 3, &food), [88, 84, 84]);
+        // Stepped one after another: single environments are the pieces.
+        let dopri5 = cost("food", IntegratorKind::Dopri5);
+        assert_eq!(dopri5.batch_group, 1);
+        assert_eq!(plan(3, 2, &dopri5), [2, 1]);
+    }
+
+    #[test]
+    fn a_plan_keeps_blocks_within_their_bytes() {
+        let big = cost("arm-400", IntegratorKind::Rk4);
+        for (count, slots) in [(100, 2), (1000, 2), (37, 1), (5, 4)] {
+            let sizes = plan(count, slots, &big);
+            assert_eq!(sizes.iter().sum::<usize>(), count, "{count} on {slots}");
+            for &n in &sizes[..sizes.len() - 1] {
+                assert_eq!(n % big.batch_group, 0, "{sizes:?}");
+            }
+            let (most, least) = (sizes.iter().max().unwrap(), sizes.iter().min().unwrap());
+            assert!(most - least <= 2 * big.batch_group, "{sizes:?}");
+            for &n in &sizes {
+                assert!(
+                    n <= big.batch_group || big.env_batch_bytes(n) <= BLOCK_BYTES,
+                    "{count} on {slots}: a block of {n} ({sizes:?})"
+                );
+            }
+            assert_eq!(
+                bytes(count, slots, &big),
+                sizes.iter().map(|&n| big.env_batch_bytes(n)).sum::<u64>()
+            );
+            let groups = count.div_ceil(big.batch_group);
+            if groups >= slots {
+                assert_eq!(sizes.len() % slots, 0, "{count} on {slots}: {sizes:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_step_runs_one_part_per_slot_over_whole_blocks() {
+        let scene = Scene::builtin("food").unwrap();
+        let mut batch =
+            Batch::new(scene, 9, 2, AutoresetMode::NextStep, Encoding::default()).unwrap();
+        assert_eq!(batch.blocks().len(), 2);
+        assert!(batch.blocks().iter().all(EnvBatch::in_lanes));
+        assert_eq!((batch.parts(1), batch.parts(2), batch.parts(8)), (1, 2, 2));
+        batch
+            .reset(&[Some(1); 9], None, &ResetOptions::default())
+            .unwrap();
+        let a = batch.spec().action_space.len();
+        let budget = CpuBudget::new(std::time::Duration::from_secs(60));
+        let parts = batch.split_for_step(&vec![0.5; 9 * a], 2, &budget, 1000);
+        assert_eq!(parts.len(), 2);
+        assert!(batch.blocks().is_empty(), "the parts hold the blocks");
+        let far = Instant::now() + std::time::Duration::from_secs(60);
+        let outputs: Vec<PartOutput> = parts
+            .into_iter()
+            .map(|mut p| loop {
+                if let Some(out) = p.slice(far) {
+                    break out;
+                }
+            })
+            .collect();
+        let reply = batch.join_step(outputs).unwrap();
+        assert_eq!(batch.blocks().len(), 2);
+        assert_eq!(reply.rewards.len(), 9);
+        // Same seed, same action: the nine environments agree.
+        let Observations::Rows(rows) = &reply.observations else {
+            panic!("JSON rows")
+        };
+        assert!(rows.iter().all(|r| r.get() == rows[0].get()));
+        assert!(reply.infos.iter().all(|i| i.step.elapsed_steps == 1));
+    }
 }

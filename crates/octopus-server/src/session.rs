@@ -267,11 +267,12 @@ impl SimHandle {
     }
 
     /// How many CPU slots one step of what the session holds keeps busy: a batch's parts
-    /// (one per slot, at most one per environment, as `split_for_step` divides it), else 1.
+    /// (one per slot, at most one per block of lane groups, as `split_for_step` divides
+    /// it), else 1.
     pub fn step_parallelism(&self) -> usize {
         let session = self.session.lock().unwrap_or_else(|p| p.into_inner());
         match session.as_ref().map(|s| &s.mode) {
-            Some(Mode::Batch(batch)) => batch.len().clamp(1, self.exec.slots()),
+            Some(Mode::Batch(batch)) => batch.parts(self.exec.slots()),
             _ => 1,
         }
     }
@@ -545,6 +546,12 @@ mod tests {
         Env::new(Scene::builtin("arm-1").unwrap()).unwrap()
     }
 
+    /// A batch of `count` one-compartment arms planned for `slots` CPU slots.
+    fn batch(count: usize, slots: usize) -> Batch {
+        let scene = Scene::builtin("arm-1").unwrap();
+        Batch::new(scene, count, slots, Default::default(), Default::default()).unwrap()
+    }
+
     fn closure() -> OnceOnSession<impl FnOnce(&mut Session) -> Result<(), ProtoError>> {
         OnceOnSession(Some(|_: &mut Session| Ok(())))
     }
@@ -564,13 +571,10 @@ mod tests {
         }));
         handle.restore(session);
         assert_eq!(handle.step_parallelism(), 1);
-        for (count, want) in [(1, 1), (3, 3.min(slots)), (64, slots)] {
+        // Four environments are one lane group, stepped by one part.
+        for (count, want) in [(1, 1), (3, 1), (5, 2.min(slots)), (64, slots)] {
             let mut session = handle.take().unwrap();
-            session.mode = Mode::Batch(Batch::from_envs(
-                vec![arm(); count],
-                Default::default(),
-                Default::default(),
-            ));
+            session.mode = Mode::Batch(batch(count, slots));
             handle.restore(session);
             assert_eq!(handle.step_parallelism(), want, "a batch of {count}");
         }
@@ -587,17 +591,9 @@ mod tests {
         }));
         assert_eq!(closure().units(&session), Units::Inline);
         // 8 of them still do (160 µs); 64 (1.28 ms) go to the workers, though each is light.
-        session.mode = Mode::Batch(Batch::from_envs(
-            vec![arm(); 8],
-            Default::default(),
-            Default::default(),
-        ));
+        session.mode = Mode::Batch(batch(8, 2));
         assert_eq!(closure().units(&session), Units::Inline);
-        session.mode = Mode::Batch(Batch::from_envs(
-            vec![arm(); 64],
-            Default::default(),
-            Default::default(),
-        ));
+        session.mode = Mode::Batch(batch(64, 2));
         assert_eq!(closure().units(&session), Units::Worker);
     }
 }

@@ -488,3 +488,117 @@ async fn thread_count_does_not_change_results() {
     assert_eq!(replies[0], replies[1]);
     assert_eq!(replies[0], replies[2]);
 }
+
+/// A batch big enough to live in several blocks of lane groups (two CPU slots, nine
+/// environments: a full block and a partial lane group) agrees bit for bit with nine single
+/// sessions through episode ends, masked resets that stagger the episodes, and both
+/// autoreset modes, the single sessions resetting by hand as Gymnasium's rules say.
+#[tokio::test]
+async fn blocks_of_lane_groups_are_bit_identical_to_single_sessions_through_autoresets() {
+    const N: usize = 9;
+    const LIMIT: u64 = 4;
+    for mode in ["next_step", "same_step"] {
+        let config = Config {
+            sim_threads: 2,
+            ..Config::default()
+        };
+        let server = TestServer::start(config).await;
+        let mut batch = server.connect().await;
+        let made = make_batch(
+            &mut batch,
+            json!({"scene": short_food(LIMIT), "count": N, "autoreset": mode}),
+        )
+        .await;
+        let n = action_len(&made["spec"]);
+        let r = batch
+            .request(json!({"type": "reset", "data": {"seed": 70}}))
+            .await;
+        let reset = ok_data(&r, "reset").clone();
+        let mut singles = Vec::new();
+        for i in 0..N {
+            let mut c = server.connect().await;
+            make_batch(&mut c, json!({"scene": short_food(LIMIT)})).await;
+            let r = c
+                .request(json!({"type": "reset", "data": {"seed": 70 + i}}))
+                .await;
+            assert_eq!(
+                reset["observations"][i],
+                ok_data(&r, "reset")["observation"]
+            );
+            singles.push(c);
+        }
+        let mut ended = [false; N];
+        let (mut autoresets, mut finals) = (0, 0);
+        for k in 0..14u64 {
+            if k == 2 {
+                // Staggers the episodes: environments 3 and 7 start again.
+                let mask: Vec<bool> = (0..N).map(|i| i == 3 || i == 7).collect();
+                let r = batch
+                    .request(json!({"type": "reset", "data": {"mask": mask}}))
+                    .await;
+                let got = ok_data(&r, "reset").clone();
+                for i in [3, 7] {
+                    let r = singles[i].request(json!({"type": "reset"})).await;
+                    let want = ok_data(&r, "reset");
+                    assert_eq!(
+                        got["observations"][i], want["observation"],
+                        "{mode} env {i}"
+                    );
+                    assert_eq!(got["infos"][i], want["info"], "{mode} env {i}");
+                    ended[i] = false;
+                }
+            }
+            let actions: Vec<Value> = (0..N as u64).map(|i| action(n, i, k)).collect();
+            let r = batch
+                .request(json!({"type": "step", "data": {"actions": actions}}))
+                .await;
+            let got = ok_data(&r, "step").clone();
+            for (i, c) in singles.iter_mut().enumerate() {
+                let ctx = format!("{mode}, step {k}, env {i}");
+                let mut info = got["infos"][i].clone();
+                let info_map = info.as_object_mut().expect("info");
+                let autoreset = info_map.remove("autoreset").unwrap_or(Value::Null);
+                let final_obs = info_map.remove("final_observation").unwrap_or(Value::Null);
+                if ended[i] {
+                    // next_step: the step after an episode's end is its reset.
+                    let r = c.request(json!({"type": "reset"})).await;
+                    let want = ok_data(&r, "reset");
+                    assert_eq!(got["observations"][i], want["observation"], "{ctx}");
+                    assert_eq!(autoreset, want["info"], "{ctx}");
+                    assert_eq!(got["rewards"][i], json!(0.0), "{ctx}");
+                    assert_eq!(got["truncated"][i], json!(false), "{ctx}");
+                    ended[i] = false;
+                    autoresets += 1;
+                    continue;
+                }
+                let r = c
+                    .request(json!({"type": "step", "data": {"action": actions[i]}}))
+                    .await;
+                let want = ok_data(&r, "step").clone();
+                assert_eq!(got["rewards"][i], want["reward"], "{ctx}");
+                assert_eq!(got["terminated"][i], want["terminated"], "{ctx}");
+                assert_eq!(got["truncated"][i], want["truncated"], "{ctx}");
+                assert_eq!(info, want["info"], "{ctx}");
+                let over = want["terminated"] == json!(true) || want["truncated"] == json!(true);
+                if over && mode == "same_step" {
+                    assert_eq!(final_obs, want["observation"], "{ctx}");
+                    let r = c.request(json!({"type": "reset"})).await;
+                    let reset = ok_data(&r, "reset");
+                    assert_eq!(got["observations"][i], reset["observation"], "{ctx}");
+                    assert_eq!(autoreset, reset["info"], "{ctx}");
+                    finals += 1;
+                } else {
+                    assert_eq!(got["observations"][i], want["observation"], "{ctx}");
+                    assert_eq!(autoreset, Value::Null, "{ctx}");
+                    assert_eq!(final_obs, Value::Null, "{ctx}");
+                    ended[i] = over;
+                }
+            }
+        }
+        match mode {
+            "next_step" => assert!(autoresets >= 2 * N, "{mode}: {autoresets} autoresets"),
+            _ => assert!(finals >= 2 * N, "{mode}: {finals} episodes ended"),
+        }
+        server.shutdown().await;
+    }
+}

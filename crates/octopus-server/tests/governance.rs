@@ -238,6 +238,51 @@ async fn a_step_over_its_cpu_budget_is_cut_off_and_the_episode_ends() {
     server.shutdown().await;
 }
 
+/// A batched step over its budget, its blocks stepped by two parts at once: every part
+/// stops, the environment each was stepping is back where it was, every episode is over
+/// (autoreset disabled: the next step is refused), and a reset starts them again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_batched_step_over_its_cpu_budget_ends_every_episode() {
+    let config = Config {
+        max_step_time: Duration::from_millis(5),
+        sim_threads: 2,
+        ..Config::default()
+    };
+    let server = TestServer::start(config).await;
+    let mut c = server.connect().await;
+    // As in the single-environment case above: admitted, but far over the budget.
+    let mut scene = inline_arm(200, "dopri5", 1);
+    scene["integrator"]["rtol"] = json!(1e-13);
+    scene["integrator"]["atol"] = json!(1e-13);
+    scene["integrator"]["step"] = json!(5.0);
+    let data = json!({"scene": scene, "count": 3, "autoreset": "disabled"});
+    let reply = c
+        .request(json!({"id": 1, "type": "make", "data": data}))
+        .await;
+    let spec = ok_data(&reply, "make")["spec"].clone();
+    ok_data(
+        &c.request(json!({"id": 2, "type": "reset", "data": {"seed": 0}}))
+            .await,
+        "reset",
+    );
+    let before = c.request(json!({"id": 3, "type": "observe"})).await;
+    let n = common::action_len(&spec);
+    let actions = vec![vec![1.0; n]; 3];
+    let reply = c
+        .request(json!({"id": 4, "type": "step", "data": {"actions": actions}}))
+        .await;
+    let msg = err_code(&reply, "deadline_exceeded");
+    assert!(msg.contains("every episode of the batch is over"), "{msg}");
+    let after = c.request(json!({"id": 5, "type": "observe"})).await;
+    assert_eq!(before["data"], after["data"]);
+    let reply = c
+        .request(json!({"id": 6, "type": "step", "data": {"actions": actions}}))
+        .await;
+    err_code(&reply, "episode_over");
+    ok_data(&c.request(json!({"id": 7, "type": "reset"})).await, "reset");
+    server.shutdown().await;
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_client_that_leaves_mid_step_frees_its_slot() {
     let config = Config {

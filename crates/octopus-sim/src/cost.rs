@@ -58,8 +58,8 @@ pub struct EnvCost {
     pub fresh_bytes: u64,
     /// Heap bytes of a clone of a built env (what each further env of a batch adds).
     pub clone_bytes: u64,
-    /// Environments an [`EnvBatch`](crate::EnvBatch) of the scene allocates room for at a
-    /// time: a lane group (4) when its integrator runs in lanes, else 1.
+    /// Environments an [`EnvBatch`](crate::EnvBatch) of the scene steps as one group: the
+    /// SIMD lanes of one evaluation (4) when its integrator runs in lanes, else 1.
     pub batch_group: usize,
     /// Integrator steps of one action (nominal, for an adaptive integrator).
     pub integrator_steps_per_action: u32,
@@ -126,11 +126,11 @@ impl EnvCost {
     }
 
     /// Heap bytes of an [`EnvBatch`](crate::EnvBatch) of `count` environments: its template
-    /// env (built), and per environment, rounded up to whole lane groups, no more than a
-    /// clone holds (the lanes share the kernels and keep one state each) and its step report.
+    /// env (built), and per environment no more than a clone holds (lanes share the kernels
+    /// and keep one state each; a partial group's environments are clones) and its step
+    /// report.
     pub fn env_batch_bytes(&self, count: usize) -> u64 {
-        let room = count.max(1).div_ceil(self.batch_group) * self.batch_group;
-        self.fresh_bytes + room as u64 * (self.clone_bytes + REPORT_BYTES)
+        self.fresh_bytes + count.max(1) as u64 * (self.clone_bytes + REPORT_BYTES)
     }
 
     /// Reference nanoseconds of one action at the nominal integrator step count.

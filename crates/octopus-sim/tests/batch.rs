@@ -347,5 +347,12 @@ fn an_ended_episode_waits_for_a_reset() {
         assert!(batch.outcome(3).is_none(), "{method:?}");
         batch.end_episode(2);
         assert_eq!(batch.status(2), EpisodeStatus::Over, "{method:?}");
+        batch.reset(4, None, &ResetOptions::default()).unwrap();
+        batch.reset(1, None, &ResetOptions::default()).unwrap();
+        batch.end_episodes();
+        assert_eq!(batch.status(0), EpisodeStatus::NotStarted, "{method:?}");
+        for i in 1..6 {
+            assert_eq!(batch.status(i), EpisodeStatus::Over, "{method:?} env {i}");
+        }
     }
 }

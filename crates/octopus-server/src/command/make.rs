@@ -12,7 +12,7 @@
 //! ```
 
 use super::{Apply, Context};
-use crate::batch::Batch;
+use crate::batch::{self, Batch};
 use crate::budget::{Account, Reservation};
 use crate::escape::Escaped;
 use crate::exec::Units;
@@ -26,7 +26,7 @@ use octopus_protocol::{
 };
 use octopus_protocol::{ErrorCode, ProtoError};
 use octopus_sim::scene::generated_size;
-use octopus_sim::{Env, EnvCost, Scene};
+use octopus_sim::{Env, EnvBatch, EnvCost, Scene};
 use serde_json::Value;
 use std::sync::Arc;
 use std::time::Instant;
@@ -50,6 +50,7 @@ impl Apply for MakeRequest {
                 request: Some(self),
                 count,
                 account: ctx.sim.account().clone(),
+                slots: ctx.sim.executor().slots(),
                 batch: None,
             })
             .await
@@ -64,10 +65,13 @@ struct Admitted {
     unit_ns: f64,
 }
 
-/// A batch being built: the first environment was made, the others are copies of it,
-/// made a slice at a time (a batch of big arms is hundreds of megabytes to copy).
+/// A batch being built a block at a time (a batch of big arms is hundreds of megabytes):
+/// the first block was made (and the scene checked), the others follow in order.
 struct PartialBatch {
-    envs: Vec<Env>,
+    scene: Scene,
+    /// The block sizes of [`batch::plan`].
+    plan: Vec<usize>,
+    blocks: Vec<EnvBatch>,
     count: usize,
     autoreset: AutoresetMode,
     clamp: bool,
@@ -88,6 +92,8 @@ struct MakeWork {
     compartments: usize,
     count: Option<usize>,
     account: Arc<Account>,
+    /// The executor's CPU slots (a batch is planned with a block per slot).
+    slots: usize,
     batch: Option<PartialBatch>,
 }
 
@@ -107,10 +113,18 @@ impl SessionWork for MakeWork {
             }
         }
         let partial = self.batch.as_mut()?;
-        while partial.envs.len() < partial.count {
-            partial.envs.push(partial.envs[0].clone());
-            if Instant::now() >= until && partial.envs.len() < partial.count {
+        while let Some(&size) = partial.plan.get(partial.blocks.len()) {
+            if Instant::now() >= until {
                 return None;
+            }
+            match EnvBatch::new(partial.scene.clone(), size) {
+                Ok(block) => partial.blocks.push(block),
+                // The same scene built the first block.
+                Err(e) => {
+                    return Some(Err(ProtoError::internal(format!(
+                        "a batch's scene built its first block and then refused: {e}"
+                    ))))
+                }
             }
         }
         let partial = self.batch.take()?;
@@ -154,7 +168,8 @@ impl MakeWork {
         let recorded = count.is_none() && record_dir.is_some();
         let admitted = admit(
             &scene,
-            count.unwrap_or(1),
+            count,
+            self.slots,
             recorded,
             &self.account,
             &session.config,
@@ -167,13 +182,14 @@ impl MakeWork {
             "make"
         );
         let clamp = request.clamp_actions.unwrap_or(false);
-        let env = Env::new(scene)
-            .map_err(|e| ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}")))?;
+        let invalid = |e| ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"));
         if let Some(count) = count {
-            let mut envs = Vec::with_capacity(count);
-            envs.push(env);
+            let plan = batch::plan(count, self.slots, &EnvCost::of(&scene));
+            let first = EnvBatch::new(scene.clone(), plan[0]).map_err(invalid)?;
             self.batch = Some(PartialBatch {
-                envs,
+                scene,
+                plan,
+                blocks: vec![first],
                 count,
                 autoreset: request.autoreset.unwrap_or_default(),
                 clamp,
@@ -182,6 +198,7 @@ impl MakeWork {
             });
             return Ok(None);
         }
+        let env = Env::new(scene).map_err(invalid)?;
         let spec = env.spec().clone();
         let recorder = record_dir.map(|dir| {
             let share = session.disk.clone();
@@ -200,17 +217,15 @@ impl MakeWork {
 
 fn install_batch(session: &mut Session, partial: PartialBatch) -> ReplyBody {
     let PartialBatch {
-        mut envs,
+        blocks,
         count,
         autoreset,
         clamp,
         encoding,
         admitted,
+        ..
     } = partial;
-    // The first environment was built, the others copied from it while it was fresh: put
-    // it last, as `Batch::new` did, so every environment is a copy but one.
-    envs.rotate_left(1);
-    let batch = Batch::from_envs(envs, autoreset, encoding.unwrap_or_default());
+    let batch = Batch::from_blocks(blocks, autoreset, encoding.unwrap_or_default());
     let spec = batch.spec().clone();
     session.mode = Mode::Batch(batch);
     session.clamp_actions = clamp;
@@ -232,16 +247,19 @@ fn install_budget(session: &mut Session, admitted: Admitted) {
     session.reservation = Some(admitted.reservation);
 }
 
-/// Estimates what `count` environments of `scene` cost and reserves it, or refuses with
-/// `over_budget` (compute) or the budget's refusal (memory) before anything is built.
+/// Estimates what the environment of `scene` (or a batch of `count`, as the blocks of
+/// [`batch::plan`] for `slots` CPU slots) costs and reserves it, or refuses with `over_budget`
+/// (compute) or the budget's refusal (memory) before anything is built.
 fn admit(
     scene: &Scene,
-    count: usize,
+    batch: Option<usize>,
+    slots: usize,
     recorded: bool,
     account: &Arc<Account>,
     config: &Config,
 ) -> Result<Admitted, ProtoError> {
     let cost = EnvCost::of(scene);
+    let count = batch.unwrap_or(1);
     let n = count as u64;
     let what = if count == 1 {
         format!(
@@ -254,14 +272,19 @@ fn admit(
             Escaped(&scene.name).to_string()
         )
     };
-    // Compute: one integrator step is the smallest piece work can be divided into, and one
-    // step request must fit the per-request budget.
-    let unit_s = cost.ns_per_integrator_step * 1e-9;
+    // Compute: one integrator step (of a batch's group of environments) is the smallest
+    // piece work can be divided into, and one step request must fit the per-request budget.
+    let piece = batch.map_or(1, |n| n.min(EnvBatch::GROUP));
+    let unit_s = cost.ns_per_integrator_step * piece as f64 * 1e-9;
     if unit_s > MAX_INDIVISIBLE_SECONDS {
+        let of = match piece {
+            1 => String::new(),
+            n => format!(" of {n} environments stepped together"),
+        };
         return Err(ProtoError::new(
             ErrorCode::OverBudget,
             format!(
-                "{what} needs an estimated {unit_s:.2} s of CPU for one integrator step, which \
+                "{what} needs an estimated {unit_s:.2} s of CPU for one integrator step{of}, which \
                  cannot be divided, and this server allows at most {MAX_INDIVISIBLE_SECONDS} s: \
                  use fewer compartments or another integrator"
             ),
@@ -297,7 +320,11 @@ fn admit(
     let line_extra = (max_line - MAX_LINE_BYTES) as u64 * PARSED_NUMBER_BYTES / JSON_NUMBER_BYTES;
     let reply = n * (cost.observation_len as u64 * (JSON_NUMBER_BYTES + 8) + 512);
     let recorder = if recorded { 64 * 1024 } else { 0 };
-    let bytes = cost.batch_bytes(count) + reply + line_extra + recorder;
+    let envs = match batch {
+        None => cost.fresh_bytes,
+        Some(count) => batch::bytes(count, slots, &cost),
+    };
+    let bytes = envs + reply + line_extra + recorder;
     let reservation = account.reserve(bytes, &what)?;
     Ok(Admitted {
         reservation,

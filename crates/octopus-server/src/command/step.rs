@@ -184,7 +184,9 @@ impl Apply for BatchStepRequest {
         let per_call = integrator_steps_per_call(session.unit_ns);
         let parts =
             batch.split_for_step(flat.values(), ctx.sim.executor().slots(), &budget, per_call);
-        let units = Units::of_request(session.unit_ns, session.step_ns);
+        // A part's smallest piece is one integrator step of a group of environments.
+        let group = batch.len().min(octopus_sim::EnvBatch::GROUP) as f64;
+        let units = Units::of_request(session.unit_ns * group, session.step_ns);
         // If this future is dropped (the client left), the parts are cancelled and the
         // session, taken out above, goes with them.
         let outputs = match ctx.sim.run_parts(parts, units).await {

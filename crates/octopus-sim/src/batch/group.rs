@@ -1,5 +1,6 @@
-//! Up to four environments stepped together: as the lanes of one evaluation (RK4 and
-//! symplectic Euler on compiled kernels), or one after another (every other scene).
+//! Up to four environments stepped together: as the lanes of one evaluation (four of them,
+//! RK4 and symplectic Euler on compiled kernels), or one after another (every other scene,
+//! and a batch's last group when it is partial).
 
 use super::Shared;
 use crate::env::{Episode, Model};
@@ -83,7 +84,9 @@ impl Group {
     pub fn new(shared: &Shared, count: usize) -> Self {
         let capacity = shared.scene.food_count().max(shared.scene.target_count());
         match &shared.lanes {
-            Some(kernel) => {
+            // NOTE: a partial group steps its environments alone: one or two lone arms cost
+            // less than four lanes, three about the same (`batch_throughput --fixed`).
+            Some(kernel) if count == LANES => {
                 let d = shared.layout.state_len();
                 // NOTE: each built, not cloned: a clone would lose the lists' room.
                 let env = || LaneEnv {
@@ -107,7 +110,7 @@ impl Group {
                     column: vec![0.0; d],
                 }))
             }
-            None => Group::Each(
+            _ => Group::Each(
                 (0..count)
                     .map(|_| Lone {
                         env: shared.template.clone(),

@@ -87,6 +87,11 @@ pub struct EnvBatch {
 }
 
 impl EnvBatch {
+    /// Environments of one group, stepped together (as SIMD lanes, or one after another):
+    /// what a chunk of [`chunks_mut`](EnvBatch::chunks_mut)`(1)` holds at most, and so the
+    /// smallest piece a step divides into (one integrator step of a group).
+    pub const GROUP: usize = LANES;
+
     /// `count` (at least one) environments of `scene`, none started (reset each).
     pub fn new(scene: Scene, count: usize) -> Result<EnvBatch, SceneError> {
         let count = count.max(1);
@@ -140,7 +145,8 @@ impl EnvBatch {
     }
 
     /// True when the environments run as SIMD lanes (RK4 or symplectic Euler on compiled
-    /// kernels); false when they step one after another.
+    /// kernels), four at a time (a last group of fewer steps them one after another, which
+    /// costs less); false when they all step one after another.
     pub fn in_lanes(&self) -> bool {
         self.shared.lanes.is_some()
     }
@@ -223,6 +229,16 @@ impl EnvBatch {
     pub fn end_episode(&mut self, i: usize) {
         self.abandon_step();
         self.groups[i / LANES].end_episode(i % LANES);
+    }
+
+    /// Ends every environment's episode now (see [`end_episode`](EnvBatch::end_episode)).
+    pub fn end_episodes(&mut self) {
+        self.abandon_step();
+        for (g, group) in self.groups.iter_mut().enumerate() {
+            for l in 0..(self.len - g * LANES).min(LANES) {
+                group.end_episode(l);
+            }
+        }
     }
 
     /// Derivative evaluations made so far (one per group of lanes, or per environment stepped
