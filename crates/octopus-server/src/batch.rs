@@ -8,9 +8,9 @@
 //! The environments live in *blocks*, [`EnvBatch`]es of consecutive environments that step
 //! four at a time as the SIMD lanes of one evaluation (the simulation's batch layout, same
 //! bits as stepping each alone; a partial last group, and every group of a scene whose
-//! integrator does not run in lanes, steps its environments one after another). The blocks are planned at `make` ([`plan`]): at least one
-//! per CPU slot (so a step can keep every slot busy) and each within [`BLOCK_BYTES`] (so
-//! building one is a bounded piece of work). A step moves the blocks into [`StepPart`]s, one
+//! integrator does not run in lanes, steps its environments one after another). The blocks
+//! are planned at `make` ([`plan`]): at least one per CPU slot (so a step can keep every slot
+//! busy) and each within [`BLOCK_BYTES`]; `make` builds them a lane group at a time. A step moves the blocks into [`StepPart`]s, one
 //! per slot, that the executor runs in parallel and in slices of one lane group, so a big
 //! batch neither holds a worker for long nor keeps other sessions waiting; each part also
 //! writes its environments' observations as JSON, so serialising the bulk of the reply is not
@@ -26,11 +26,12 @@ use octopus_sim::{
 use serde_json::value::RawValue;
 use std::time::Instant;
 
-/// The most bytes one block is planned to hold (by [`EnvCost::env_batch_bytes`]): a block
-/// is built in one piece of work, and each holds its own copy of the scene's compiled model
-/// (a fresh environment), so blocks are few and big but their building stays within tens of
-/// milliseconds.
-pub const BLOCK_BYTES: u64 = 64 << 20;
+/// The most bytes one block is planned to hold (by [`EnvCost::env_batch_bytes`]). Each
+/// block holds its own fresh environment (the scene's compiled model, for its partial
+/// group), so blocks are few and big: with 64 MiB a batch of 256 `arm-1000` arms was 16
+/// blocks and 11 % over the estimate of one model and clones (2.4 % with 256 MiB). `make`
+/// builds a block a lane group at a time, so its size does not lengthen a piece of work.
+pub const BLOCK_BYTES: u64 = 256 << 20;
 
 /// The block sizes of a batch of `count` environments of a scene that costs `cost`, on an
 /// executor of `slots` CPU slots: whole lane groups, at least one block per slot while there

@@ -62,7 +62,7 @@ pub mod task;
 /// produced them.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
-pub use batch::{BatchChunk, ChunksMut, EnvBatch};
+pub use batch::{BatchChunk, ChunksMut, EnvBatch, EnvBatchBuilder};
 pub use constants::Constants;
 pub use cost::EnvCost;
 pub use env::{

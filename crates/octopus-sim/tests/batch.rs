@@ -356,3 +356,33 @@ fn an_ended_episode_waits_for_a_reset() {
         }
     }
 }
+
+#[test]
+fn a_batch_built_a_group_at_a_time_is_the_batch_built_at_once() {
+    let scene = Scene::builtin("food").unwrap();
+    let mut builder = octopus_sim::EnvBatchBuilder::new(scene.clone(), 9).unwrap();
+    // Nine environments: two full lane groups and one of one.
+    assert!(!builder.build_group());
+    assert!(!builder.build_group());
+    assert!(builder.build_group());
+    assert!(builder.build_group(), "nothing left to build");
+    let mut built = builder.finish();
+    let mut at_once = EnvBatch::new(scene.clone(), 9).unwrap();
+    // A builder finished early builds the rest.
+    let mut early = octopus_sim::EnvBatchBuilder::new(scene, 9)
+        .unwrap()
+        .finish();
+    let a = built.spec().action_space.len();
+    let actions: Vec<f64> = (0..9 * a).map(|j| (j % 7) as f64 / 7.0).collect();
+    for batch in [&mut built, &mut at_once, &mut early] {
+        assert_eq!(batch.len(), 9);
+        for i in 0..9 {
+            batch
+                .reset(i, Some(i as u64), &ResetOptions::default())
+                .unwrap();
+        }
+        batch.step(&actions).unwrap();
+    }
+    assert_eq!(bits(built.observations()), bits(at_once.observations()));
+    assert_eq!(bits(early.observations()), bits(at_once.observations()));
+}

@@ -26,7 +26,7 @@ use octopus_protocol::{
 };
 use octopus_protocol::{ErrorCode, ProtoError};
 use octopus_sim::scene::generated_size;
-use octopus_sim::{Env, EnvBatch, EnvCost, Scene};
+use octopus_sim::{Env, EnvBatch, EnvBatchBuilder, EnvCost, Scene};
 use serde_json::Value;
 use std::sync::Arc;
 use std::time::Instant;
@@ -65,13 +65,17 @@ struct Admitted {
     unit_ns: f64,
 }
 
-/// A batch being built a block at a time (a batch of big arms is hundreds of megabytes):
-/// the first block was made (and the scene checked), the others follow in order.
+/// A batch being built a piece at a time (a batch of big arms is hundreds of megabytes): the
+/// blocks of [`batch::plan`] in order, each a lane group at a time; the first block's model
+/// was built (and the scene checked) by `make` itself.
 struct PartialBatch {
     scene: Scene,
     /// The block sizes of [`batch::plan`].
     plan: Vec<usize>,
+    /// The blocks built.
     blocks: Vec<EnvBatch>,
+    /// The block being built.
+    building: Option<EnvBatchBuilder>,
     count: usize,
     autoreset: AutoresetMode,
     clamp: bool,
@@ -113,18 +117,30 @@ impl SessionWork for MakeWork {
             }
         }
         let partial = self.batch.as_mut()?;
-        while let Some(&size) = partial.plan.get(partial.blocks.len()) {
-            if Instant::now() >= until {
-                return None;
-            }
-            match EnvBatch::new(partial.scene.clone(), size) {
-                Ok(block) => partial.blocks.push(block),
-                // The same scene built the first block.
-                Err(e) => {
-                    return Some(Err(ProtoError::internal(format!(
-                        "a batch's scene built its first block and then refused: {e}"
-                    ))))
+        // One piece at a time: a block's model (a fresh environment), or a group of four.
+        while partial.blocks.len() < partial.plan.len() {
+            match partial.building.as_mut() {
+                None => {
+                    let size = partial.plan[partial.blocks.len()];
+                    match EnvBatchBuilder::new(partial.scene.clone(), size) {
+                        Ok(builder) => partial.building = Some(builder),
+                        // The same scene built the first block.
+                        Err(e) => {
+                            return Some(Err(ProtoError::internal(format!(
+                                "a batch's scene built its first block and then refused: {e}"
+                            ))))
+                        }
+                    }
                 }
+                Some(builder) => {
+                    if builder.build_group() {
+                        let builder = partial.building.take()?;
+                        partial.blocks.push(builder.finish());
+                    }
+                }
+            }
+            if Instant::now() >= until && partial.blocks.len() < partial.plan.len() {
+                return None;
             }
         }
         let partial = self.batch.take()?;
@@ -185,11 +201,12 @@ impl MakeWork {
         let invalid = |e| ProtoError::new(ErrorCode::InvalidScene, format!("invalid scene: {e}"));
         if let Some(count) = count {
             let plan = batch::plan(count, self.slots, &EnvCost::of(&scene));
-            let first = EnvBatch::new(scene.clone(), plan[0]).map_err(invalid)?;
+            let first = EnvBatchBuilder::new(scene.clone(), plan[0]).map_err(invalid)?;
             self.batch = Some(PartialBatch {
                 scene,
                 plan,
-                blocks: vec![first],
+                blocks: Vec::new(),
+                building: Some(first),
                 count,
                 autoreset: request.autoreset.unwrap_or_default(),
                 clamp,

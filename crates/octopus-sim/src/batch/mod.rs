@@ -11,6 +11,8 @@
 //! # Layout
 //! - [`EnvBatch`]: the batch: per-environment reset, state, observation and outcome, and a
 //!   step of every running environment from one flat action buffer.
+//! - [`EnvBatchBuilder`]: an `EnvBatch` built a lane group at a time, for a scheduler that
+//!   interleaves building a big batch with other work.
 //! - [`BatchChunk`]: a run of whole lane groups, stepped on its own, so that a scheduler can
 //!   spread a batch over threads or interleave it with other work ([`EnvBatch::chunks_mut`]).
 //! - `group`: four environments as lanes (or one after another).
@@ -94,34 +96,9 @@ impl EnvBatch {
 
     /// `count` (at least one) environments of `scene`, none started (reset each).
     pub fn new(scene: Scene, count: usize) -> Result<EnvBatch, SceneError> {
-        let count = count.max(1);
-        let template = Env::new(scene)?;
-        let (scene, spec) = template.shared();
-        let dynamics: &Dynamics = template.dynamics();
-        let layout = dynamics.layout;
-        let in_lanes = scene.integrator.method.in_kernel_layout();
-        let kernel = dynamics.kernel().filter(|_| in_lanes);
-        let shared = Shared {
-            layout,
-            base: dynamics.base,
-            initial: template.initial().to_vec(),
-            obs_len: spec.observation_space.len(),
-            action_len: 3 * layout.compartments,
-            lanes: kernel.map(|k| k.for_envs(&dynamics.base, layout)),
-            sweep: kernel.and_then(|k| k.sweep_for_envs()),
-            scene,
-            spec,
-            template,
-        };
-        let groups = (0..count.div_ceil(LANES))
-            .map(|g| Group::new(&shared, (count - LANES * g).min(LANES)))
-            .collect();
-        Ok(EnvBatch {
-            obs: shared.template.observation().repeat(count),
-            shared,
-            groups,
-            len: count,
-        })
+        let mut builder = EnvBatchBuilder::new(scene, count)?;
+        while !builder.build_group() {}
+        Ok(builder.finish())
     }
 
     /// Number of environments.
@@ -263,5 +240,68 @@ impl EnvBatch {
     /// The whole batch as one chunk.
     fn all(&mut self) -> BatchChunk<'_> {
         BatchChunk::new(&self.shared, &mut self.groups, &mut self.obs, 0, self.len)
+    }
+}
+
+/// An [`EnvBatch`] built a group at a time, so that a scheduler can interleave building a
+/// big batch (hundreds of megabytes of arms) with other work: [`new`](EnvBatchBuilder::new)
+/// checks the scene and builds its model, each [`build_group`](EnvBatchBuilder::build_group)
+/// builds up to [`EnvBatch::GROUP`] environments, [`finish`](EnvBatchBuilder::finish) gives
+/// the batch.
+#[derive(Debug)]
+pub struct EnvBatchBuilder {
+    shared: Shared,
+    groups: Vec<Group>,
+    len: usize,
+}
+
+impl EnvBatchBuilder {
+    /// A builder of `count` (at least one) environments of `scene`.
+    pub fn new(scene: Scene, count: usize) -> Result<EnvBatchBuilder, SceneError> {
+        let count = count.max(1);
+        let template = Env::new(scene)?;
+        let (scene, spec) = template.shared();
+        let dynamics: &Dynamics = template.dynamics();
+        let layout = dynamics.layout;
+        let in_lanes = scene.integrator.method.in_kernel_layout();
+        let kernel = dynamics.kernel().filter(|_| in_lanes);
+        let shared = Shared {
+            layout,
+            base: dynamics.base,
+            initial: template.initial().to_vec(),
+            obs_len: spec.observation_space.len(),
+            action_len: 3 * layout.compartments,
+            lanes: kernel.map(|k| k.for_envs(&dynamics.base, layout)),
+            sweep: kernel.and_then(|k| k.sweep_for_envs()),
+            scene,
+            spec,
+            template,
+        };
+        Ok(EnvBatchBuilder {
+            groups: Vec::with_capacity(count.div_ceil(LANES)),
+            shared,
+            len: count,
+        })
+    }
+
+    /// Builds the next group; true once every group is built (at once, then).
+    pub fn build_group(&mut self) -> bool {
+        let built = LANES * self.groups.len();
+        if built < self.len {
+            let count = (self.len - built).min(LANES);
+            self.groups.push(Group::new(&self.shared, count));
+        }
+        LANES * self.groups.len() >= self.len
+    }
+
+    /// The batch; groups not built yet are built now.
+    pub fn finish(mut self) -> EnvBatch {
+        while !self.build_group() {}
+        EnvBatch {
+            obs: self.shared.template.observation().repeat(self.len),
+            shared: self.shared,
+            groups: self.groups,
+            len: self.len,
+        }
     }
 }
