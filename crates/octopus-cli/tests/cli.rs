@@ -125,6 +125,52 @@ fn worker_priority_idle_puts_every_simulation_worker_in_sched_idle() {
     assert_eq!(served.wait(), Some(0));
 }
 
+/// With as many simulation workers as CPUs (the default, where no CPU quota says fewer),
+/// each keeps to a CPU of its own.
+#[cfg(target_os = "linux")]
+#[test]
+fn one_simulation_worker_per_cpu_keeps_to_its_own_cpu() {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let served = Served::start(&[]);
+    let deadline = Instant::now() + Duration::from_secs(120);
+    let allowed = loop {
+        let mut lists = Vec::new();
+        for task in std::fs::read_dir(format!("/proc/{}/task", served.child.id()))
+            .unwrap()
+            .flatten()
+        {
+            let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+            if comm.starts_with("octopus-sim-") {
+                let status =
+                    std::fs::read_to_string(task.path().join("status")).unwrap_or_default();
+                let list = status
+                    .lines()
+                    .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+                    .map(|v| v.trim().to_string());
+                lists.push(list.unwrap_or_default());
+            }
+        }
+        if lists.len() == cores || Instant::now() > deadline {
+            break lists;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    assert_eq!(allowed.len(), cores, "{allowed:?}");
+    // Pinned only when the workers are exactly the CPUs the process may use (a CPU quota
+    // can make them fewer).
+    if octopus_server::thread_priority::worker_cpus(cores).is_some() {
+        let mut distinct = allowed.clone();
+        distinct.sort();
+        distinct.dedup();
+        assert_eq!(distinct.len(), cores, "{allowed:?}");
+        for list in &allowed {
+            assert!(list.parse::<usize>().is_ok(), "one CPU each: {allowed:?}");
+        }
+    }
+    served.signal("-TERM");
+    assert_eq!(served.wait(), Some(0));
+}
+
 #[test]
 fn flags_reach_the_server() {
     let served = Served::start(&[

@@ -450,11 +450,16 @@ impl Executor {
             slices: AtomicU64::new(0),
             busy_ns: AtomicU64::new(0),
         });
+        let cpus = crate::thread_priority::worker_cpus(threads);
         for i in 0..threads {
             let shared = shared.clone();
+            let cpu = cpus.as_ref().map(|c| c[i]);
             std::thread::Builder::new()
                 .name(format!("octopus-sim-{i}"))
                 .spawn(move || {
+                    if let Some(cpu) = cpu {
+                        crate::thread_priority::pin_calling_thread(cpu);
+                    }
                     crate::thread_priority::simulation_worker(priority);
                     worker(&shared)
                 })?;

@@ -16,7 +16,14 @@
 //!   under hostile load") the short worker slice alone took an honest client's step p99
 //!   under the hostile mix from 1.74 ms to 0.87 ms (the `batch` kind).
 //!
-//! Both are best effort: a thread may always lower its own priority and choose its slice
+//! - with exactly as many workers as CPUs the process may use (the default), each worker
+//!   keeps to a CPU of its own ([`allowed_cpus`], [`pin_calling_thread`]). Left to the
+//!   scheduler, the two workers of the 2-core guest of BENCHMARKS.md shared one CPU for whole
+//!   runs while the other idled, so a batch's two parts took turns: a 64-environment step of
+//!   `food` took 3.1–3.6 ms in three of four fresh servers with two workers, about what one
+//!   worker takes (3.2 ms), and 1.7–2.1 ms in four of four with the workers pinned.
+//!
+//! All are best effort: a thread may always lower its own priority and choose its slice
 //! within the kernel's range (0.1–100 ms), kernels before 6.12 ignore the slice, and where
 //! the call is refused (a seccomp filter) the thread runs as it is and nothing else depends
 //! on it.
@@ -30,6 +37,45 @@ pub const WORKER_NICE: i32 = 10;
 /// The scheduler slice every server thread asks for: the kernel's shortest. Costs a few
 /// more context switches when threads compete for a CPU, nothing when they do not.
 pub const SCHED_SLICE: Duration = Duration::from_micros(100);
+
+/// The CPUs this process may run on (the calling thread's affinity mask), in order; empty
+/// where the kernel does not say.
+pub fn allowed_cpus() -> Vec<usize> {
+    #[cfg(target_os = "linux")]
+    {
+        use nix::sched::{sched_getaffinity, CpuSet};
+        use nix::unistd::Pid;
+        if let Ok(set) = sched_getaffinity(Pid::from_raw(0)) {
+            return (0..CpuSet::count())
+                .filter(|&cpu| set.is_set(cpu).unwrap_or(false))
+                .collect();
+        }
+    }
+    Vec::new()
+}
+
+/// Keeps the calling thread on `cpu` from now on; false where that was refused (the thread
+/// then runs where the scheduler puts it).
+pub fn pin_calling_thread(cpu: usize) -> bool {
+    #[cfg(target_os = "linux")]
+    {
+        use nix::sched::{sched_setaffinity, CpuSet};
+        use nix::unistd::Pid;
+        let mut set = CpuSet::new();
+        if set.set(cpu).is_ok() {
+            return sched_setaffinity(Pid::from_raw(0), &set).is_ok();
+        }
+    }
+    let _ = cpu;
+    false
+}
+
+/// The CPU each of `workers` simulation workers keeps to: one each when there are exactly
+/// as many as the process may use (and more than one), else none.
+pub fn worker_cpus(workers: usize) -> Option<Vec<usize>> {
+    let cpus = allowed_cpus();
+    (workers > 1 && cpus.len() == workers).then_some(cpus)
+}
 
 /// What the simulation workers (the heavy work: makes, long steps, batches) yield to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -136,6 +182,27 @@ fn set_calling_thread(policy: Policy, nice: i32, slice: Duration) {
 
 #[cfg(all(test, target_os = "linux"))]
 mod tests {
+    #[test]
+    fn a_pinned_thread_keeps_to_its_cpu() {
+        let cpus = super::allowed_cpus();
+        assert!(
+            !cpus.is_empty(),
+            "the kernel tells which CPUs the process may use"
+        );
+        let last = *cpus.last().unwrap();
+        let seen = std::thread::spawn(move || {
+            assert!(super::pin_calling_thread(last));
+            super::allowed_cpus()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(seen, [last]);
+        // The caller's own mask is untouched.
+        assert_eq!(super::allowed_cpus(), cpus);
+        assert_eq!(super::worker_cpus(cpus.len()).is_some(), cpus.len() > 1);
+        assert_eq!(super::worker_cpus(cpus.len() + 1), None);
+    }
+
     use super::*;
 
     /// The calling thread's policy, nice value and scheduler slice in ns (0 where the kernel
