@@ -131,6 +131,9 @@ fn worker_priority_idle_puts_every_simulation_worker_in_sched_idle() {
 #[test]
 fn one_simulation_worker_per_cpu_keeps_to_its_own_cpu() {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    // Pinned only when the workers are exactly the CPUs the process may use (a CPU quota
+    // can make them fewer).
+    let pinned = cores > 1 && octopus_server::thread_priority::worker_cpus(cores).is_some();
     let served = Served::start(&[]);
     let deadline = Instant::now() + Duration::from_secs(120);
     let allowed = loop {
@@ -150,15 +153,16 @@ fn one_simulation_worker_per_cpu_keeps_to_its_own_cpu() {
                 lists.push(list.unwrap_or_default());
             }
         }
-        if lists.len() == cores || Instant::now() > deadline {
+        // NOTE: each worker pins itself once it runs, so a list may still read "0-1" just
+        // after the thread appears: wait until every worker has one CPU (or the deadline).
+        let settled = lists.len() == cores && lists.iter().all(|l| l.parse::<usize>().is_ok());
+        if settled || (lists.len() == cores && !pinned) || Instant::now() > deadline {
             break lists;
         }
         std::thread::sleep(Duration::from_millis(20));
     };
     assert_eq!(allowed.len(), cores, "{allowed:?}");
-    // Pinned only when the workers are exactly the CPUs the process may use (a CPU quota
-    // can make them fewer).
-    if octopus_server::thread_priority::worker_cpus(cores).is_some() {
+    if pinned {
         let mut distinct = allowed.clone();
         distinct.sort();
         distinct.dedup();

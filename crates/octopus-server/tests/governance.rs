@@ -194,6 +194,16 @@ async fn a_thousand_compartment_ros2_batch_is_admitted_with_its_banded_jacobian(
     server.shutdown().await;
 }
 
+/// A scene whose step is estimated well under a 5 ms budget (so admitted), but which takes
+/// far longer: dopri5 at tight tolerances takes far more steps than its nominal count.
+fn over_its_budget() -> Value {
+    let mut scene = inline_arm(200, "dopri5", 1);
+    scene["integrator"]["rtol"] = json!(1e-13);
+    scene["integrator"]["atol"] = json!(1e-13);
+    scene["integrator"]["step"] = json!(5.0);
+    scene
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_step_over_its_cpu_budget_is_cut_off_and_the_episode_ends() {
     // NOTE: CPU time, so load cannot lengthen the step, but a faster host shortens it: with
@@ -205,12 +215,7 @@ async fn a_step_over_its_cpu_budget_is_cut_off_and_the_episode_ends() {
     };
     let server = TestServer::start(config).await;
     let mut c = server.connect().await;
-    // Estimated well under the budget (so admitted), but dopri5 at tight tolerances
-    // takes far more steps than its nominal count.
-    let mut scene = inline_arm(200, "dopri5", 1);
-    scene["integrator"]["rtol"] = json!(1e-13);
-    scene["integrator"]["atol"] = json!(1e-13);
-    scene["integrator"]["step"] = json!(5.0);
+    let scene = over_its_budget();
     let reply = c
         .request(json!({"id": 1, "type": "make", "data": {"scene": scene}}))
         .await;
@@ -250,11 +255,7 @@ async fn a_batched_step_over_its_cpu_budget_ends_every_episode() {
     };
     let server = TestServer::start(config).await;
     let mut c = server.connect().await;
-    // As in the single-environment case above: admitted, but far over the budget.
-    let mut scene = inline_arm(200, "dopri5", 1);
-    scene["integrator"]["rtol"] = json!(1e-13);
-    scene["integrator"]["atol"] = json!(1e-13);
-    scene["integrator"]["step"] = json!(5.0);
+    let scene = over_its_budget();
     let data = json!({"scene": scene, "count": 3, "autoreset": "disabled"});
     let reply = c
         .request(json!({"id": 1, "type": "make", "data": data}))
