@@ -66,6 +66,13 @@ pub struct Connection {
     hot: bool,
     /// Whether the session wants the spin at all ([`Connection::set_spin_wanted`]).
     spin_wanted: bool,
+    /// Replies are held back while a next request of at most this many bytes is already
+    /// complete in `buffer` ([`Connection::hold_replies`]); 0: never.
+    hold_limit: usize,
+    /// Whether replies written are waiting in the writer, held back on purpose.
+    held: bool,
+    /// How many times the writer was flushed to the socket (for the tests).
+    flushes: u64,
 }
 
 /// What a poll of the socket found (see [`Connection::spin_read`]).
@@ -96,7 +103,53 @@ impl Connection {
             replied_at: None,
             hot: true,
             spin_wanted: true,
+            hold_limit: 0,
+            held: false,
+            flushes: 0,
         }
+    }
+
+    /// From now on, a reply written while the next request (of at most `limit` bytes) is
+    /// already complete in the read buffer is held back in the writer, to go out with the
+    /// replies after it; held replies go out as soon as the connection waits for anything:
+    /// before it reads from the socket ([`Connection::read_line`] with no complete line
+    /// left), while a request runs off this task ([`Connection::closed`]), on
+    /// [`Connection::flush_held`], and on shutdown.
+    ///
+    /// NOTE: a client that pipelines gets its replies a write at a time instead of one
+    /// `send` (and one wake-up of its reader) per reply, as Redis answers a pipeline; a
+    /// held reply waits at most for the next request's first slice on this task (the
+    /// executor's inline slice), since whatever goes to a worker lets `closed` flush.
+    pub fn hold_replies(&mut self, limit: usize) {
+        self.hold_limit = limit;
+    }
+
+    /// Whether the next request is complete in the read buffer and short enough to hold
+    /// replies for.
+    fn next_line_waiting(&self) -> bool {
+        if self.hold_limit == 0 {
+            return false;
+        }
+        let window = self.buffer.len().min(self.hold_limit.saturating_add(1));
+        memchr::memchr(b'\n', &self.buffer[..window]).is_some()
+    }
+
+    /// Sends the replies held back (see [`Connection::hold_replies`]), if any.
+    ///
+    /// Cancel safe: what was written stays written, the rest stays held.
+    pub async fn flush_held(&mut self) -> io::Result<()> {
+        if self.held {
+            self.flush().await?;
+        }
+        Ok(())
+    }
+
+    async fn flush(&mut self) -> io::Result<()> {
+        self.stream.flush().await?;
+        self.held = false;
+        self.flushes += 1;
+        self.replied_at = Some(Instant::now());
+        Ok(())
     }
 
     /// From now on, after each reply, polls the socket for the next request for up to the
@@ -132,6 +185,7 @@ impl Connection {
             if let Some(line) = self.parse_line()? {
                 return Ok(Some(line));
             }
+            self.flush_held().await?;
             let closed = match self.spin_read().await? {
                 Polled::Bytes => continue,
                 Polled::Closed => true,
@@ -211,10 +265,14 @@ impl Connection {
     /// Waits until the peer closes the connection (or it fails), reading what the peer sends
     /// meanwhile into the buffer for later [`Connection::read_line`] calls. Once the buffer
     /// holds more than a full line it stops reading and waits forever (the caller's other
-    /// branch decides). For noticing, while a request runs, that its client has gone.
+    /// branch decides). For noticing, while a request runs, that its client has gone; it
+    /// first sends the replies held back (they must not wait for the request).
     ///
     /// Cancel safe, like [`Connection::read_line`].
     pub async fn closed(&mut self) -> Closed {
+        if self.flush_held().await.is_err() {
+            return Closed::Failed;
+        }
         loop {
             if self.buffer.len() > self.max_line.saturating_add(1) {
                 return std::future::pending().await;
@@ -256,7 +314,8 @@ impl Connection {
         Ok(Some(line.to_owned()))
     }
 
-    /// Writes one line (a `\n` is appended) and flushes it.
+    /// Writes one line (a `\n` is appended) and flushes it, unless it is held back for
+    /// the replies after it ([`Connection::hold_replies`]).
     ///
     /// NOTE: the `\n` never goes out alone: it is appended to the line, whose last write
     /// always carries more than it. Written separately, a line longer than the write buffer
@@ -278,9 +337,11 @@ impl Connection {
             tokio::task::yield_now().await;
         }
         self.stream.write_all(rest).await?;
-        self.stream.flush().await?;
-        self.replied_at = Some(Instant::now());
-        Ok(())
+        if self.next_line_waiting() {
+            self.held = true;
+            return Ok(());
+        }
+        self.flush().await
     }
 
     /// The socket, for per-connection TCP options (the legacy port's quick ACKs).
@@ -374,6 +435,75 @@ mod tests {
             );
         }
         writer.await.unwrap();
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn replies_to_a_pipeline_go_out_in_one_write_and_in_order() {
+        use std::io::{BufRead, Write};
+        const LINES: usize = 64;
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut client = std::net::TcpStream::connect(addr).unwrap();
+        let mut server = Connection::new(listener.accept().await.unwrap().0, 1024);
+        server.hold_replies(1024);
+        // The whole pipeline is in the server's socket before it reads: one read gets it.
+        let pipeline: String = (0..LINES).map(|k| format!("{{\"id\":{k}}}\n")).collect();
+        client.write_all(pipeline.as_bytes()).unwrap();
+        let peer = std::thread::spawn(move || {
+            let mut reader = std::io::BufReader::new(client);
+            (0..LINES)
+                .map(|_| {
+                    let mut reply = String::new();
+                    reader.read_line(&mut reply).unwrap();
+                    reply
+                })
+                .collect::<String>()
+        });
+        for _ in 0..LINES {
+            let line = server.read_line().await.unwrap().expect("a line");
+            server.write_line(line.into_bytes()).await.unwrap();
+        }
+        assert_eq!(peer.join().unwrap(), pipeline, "every reply, in order");
+        assert_eq!(server.flushes, 1, "the replies went out together");
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_held_reply_goes_out_while_the_next_request_runs() {
+        use std::io::{BufRead, Write};
+        let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let addr = listener.local_addr().unwrap();
+        let mut client = std::net::TcpStream::connect(addr).unwrap();
+        let mut server = Connection::new(listener.accept().await.unwrap().0, 1024);
+        server.hold_replies(1024);
+        client.write_all(b"first\nsecond\n").unwrap();
+        assert_eq!(server.read_line().await.unwrap().as_deref(), Some("first"));
+        // Wait until the second line is in the buffer too (it was written with the first,
+        // but may come in a second read), so that the reply is held.
+        while !server.next_line_waiting() {
+            let _ =
+                tokio::time::timeout(std::time::Duration::from_millis(10), server.closed()).await;
+        }
+        server.write_line(b"FIRST".to_vec()).await.unwrap();
+        assert!(server.held, "the reply waits for the request after it");
+        assert_eq!(server.read_line().await.unwrap().as_deref(), Some("second"));
+        // The second request now "runs"; the connection watches for the client's close,
+        // and the client must get the first reply meanwhile, not after the second.
+        let (got, read) = tokio::sync::oneshot::channel();
+        let peer = std::thread::spawn(move || {
+            let mut reply = String::new();
+            std::io::BufReader::new(&client)
+                .read_line(&mut reply)
+                .unwrap();
+            got.send(reply).unwrap();
+            client
+        });
+        let reply = tokio::select! {
+            closed = server.closed() => panic!("the client is still there: {closed:?}"),
+            reply = tokio::time::timeout(std::time::Duration::from_secs(120), read) => reply,
+        };
+        assert_eq!(reply.expect("the held reply arrived").unwrap(), "FIRST\n");
+        assert!(!server.held);
+        drop(peer.join().unwrap());
     }
 
     /// A server end that spins for its client (the longest window, so that a loaded machine

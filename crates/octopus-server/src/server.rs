@@ -161,9 +161,13 @@ impl Listener {
                 Auth::Waiting(_) => PREAUTH_MAX_LINE_BYTES,
                 _ => MAX_LINE_BYTES,
             };
+            let mut connection = Connection::new(socket, max_line);
+            // Replies to a pipeline go out together; a request short enough to be parsed
+            // on this task is all a held reply waits for (see `Connection::hold_replies`).
+            connection.hold_replies(PARSE_INLINE_MAX_BYTES);
             let handler = Handler {
                 session_id,
-                connection: Connection::new(socket, max_line),
+                connection,
                 shared: self.shared.clone(),
                 shutdown: self.shared.tasks.shutdown(),
                 eval: self
@@ -349,6 +353,7 @@ impl Handler {
                     return Ok(());
                 }
                 Event::EvalDeadline => {
+                    self.flush_held().await?;
                     if let (Some(agent), Some(sim)) = (&mut self.eval, &self.sim) {
                         agent.on_deadline(sim).await;
                     }
@@ -443,7 +448,9 @@ impl Handler {
                 }
             };
             if reply.error_code() == Some(ErrorCode::OverBudget) {
-                // See REFUSAL_DELAY: retry loops must not get refusals at full speed.
+                // See REFUSAL_DELAY: retry loops must not get refusals at full speed; the
+                // replies before this one need not wait with it.
+                self.flush_held().await?;
                 time::sleep(REFUSAL_DELAY).await;
             }
             self.write_reply(reply).await?;
@@ -583,10 +590,36 @@ impl Handler {
         }
     }
 
+    /// Sends the replies held back for a pipeline, within the write timeout.
+    async fn flush_held(&mut self) -> Result<(), Error> {
+        let limit = self.shared.config.write_timeout;
+        match time::timeout(limit, self.connection.flush_held()).await {
+            Ok(res) => Ok(res?),
+            Err(_) => Err(self.not_reading(limit)),
+        }
+    }
+
+    /// The error of a client that did not read its replies within the write timeout.
+    fn not_reading(&self, limit: std::time::Duration) -> Error {
+        info!(
+            write_timeout_s = limit.as_secs_f64(),
+            "client did not read its reply; dropped"
+        );
+        std::io::Error::new(
+            std::io::ErrorKind::TimedOut,
+            "client did not read its reply",
+        )
+        .into()
+    }
+
     /// Writes a reply. A client that stops reading would block us forever; bound the
     /// write by the write timeout so such a session is dropped. A big reply is serialized
     /// on the executor.
     async fn write_reply(&mut self, reply: Reply) -> Result<(), Error> {
+        if reply.is_large() {
+            // Serialising it takes a trip to the executor: the replies before it go first.
+            self.flush_held().await?;
+        }
         let line = match (&self.sim, reply.is_large()) {
             (Some(sim), true) => sim
                 // The observations in a big reply were written as JSON by the steps: what
@@ -599,17 +632,7 @@ impl Handler {
         let limit = self.shared.config.write_timeout;
         match time::timeout(limit, self.connection.write_line(line)).await {
             Ok(res) => Ok(res?),
-            Err(_) => {
-                info!(
-                    write_timeout_s = limit.as_secs_f64(),
-                    "client did not read its reply; dropped"
-                );
-                Err(std::io::Error::new(
-                    std::io::ErrorKind::TimedOut,
-                    "client did not read its reply",
-                )
-                .into())
-            }
+            Err(_) => Err(self.not_reading(limit)),
         }
     }
 }

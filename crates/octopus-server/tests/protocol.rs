@@ -532,6 +532,44 @@ async fn crlf_and_pipelining() {
     server.shutdown().await;
 }
 
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_pipelined_reply_does_not_wait_for_a_long_request_after_it() {
+    // Replies to a pipeline are held back while the next request is already there, so
+    // that they go out together; the one before a long request must still go out at once.
+    let config = Config {
+        max_step_time: Duration::from_secs(600),
+        ..Config::default()
+    };
+    let server = TestServer::start(config).await;
+    let mut c = server.connect().await;
+    // Seconds to tens of seconds of CPU for one action, whatever the host.
+    let mut scene: Value = serde_json::from_str(
+        &octopus_sim::Scene::builtin("arm-1000")
+            .unwrap()
+            .to_json_string(),
+    )
+    .unwrap();
+    scene["integrator"]["steps_per_action"] = json!(octopus_server::limits::MAX_STEPS_PER_ACTION);
+    let spec = make(&mut c, json!({"scene": scene})).await;
+    ok_data(&c.request(json!({"id": 1, "type": "reset"})).await, "reset");
+    // A short reply first: a reply longer than the writer's buffer goes out on its own.
+    let hello = json!({"id": 2, "type": "hello", "data": {"protocol": 1}});
+    let step = json!({"id": 3, "type": "step", "data": {"action": half_action(&spec)}});
+    c.send_raw(format!("{hello}\n{step}\n").as_bytes()).await;
+    let first = c.recv().await;
+    assert_eq!(first["id"], 2);
+    ok_data(&first, "hello");
+    // The step's reply is seconds of CPU away; held back with it, the hello's reply
+    // would have come in the same write.
+    let second = tokio::time::timeout(Duration::from_millis(300), c.recv_line()).await;
+    if let Ok(line) = second {
+        let start: String = line.unwrap_or_default().chars().take(80).collect();
+        panic!("the step's reply came with the hello's: {start}...");
+    }
+    drop(c);
+    server.shutdown().await;
+}
+
 #[tokio::test]
 async fn close_replies_then_closes() {
     let server = TestServer::default().await;
