@@ -446,9 +446,14 @@ mod tests {
         let mut client = std::net::TcpStream::connect(addr).unwrap();
         let mut server = Connection::new(listener.accept().await.unwrap().0, 1024);
         server.hold_replies(1024);
-        // The whole pipeline is in the server's socket before it reads: one read gets it.
         let pipeline: String = (0..LINES).map(|k| format!("{{\"id\":{k}}}\n")).collect();
         client.write_all(pipeline.as_bytes()).unwrap();
+        // The whole pipeline in the read buffer first (on a loaded machine it may come in
+        // several reads), so that every reply but the last has a request waiting after it.
+        while server.buffer.len() < pipeline.len() {
+            let wait = std::time::Duration::from_millis(10);
+            let _ = tokio::time::timeout(wait, server.closed()).await;
+        }
         let peer = std::thread::spawn(move || {
             let mut reader = std::io::BufReader::new(client);
             (0..LINES)
