@@ -509,20 +509,19 @@ impl StepPart {
 impl Work for StepPart {
     type Output = PartOutput;
 
+    fn budget(&self) -> Option<&CpuBudget> {
+        Some(&self.budget)
+    }
+
     fn slice(&mut self, until: Instant) -> Option<PartOutput> {
         if self.budget.spent() {
-            // Another part used up the request's budget.
+            // This part's slices so far, or another part's, used up the request's budget
+            // (the executor charges it after every slice).
             self.abandon();
             return Some(self.output(true));
         }
-        let budget = self.budget.clone();
-        let (done, spent) = budget.meter(|| self.advance(until));
-        match done {
+        match self.advance(until) {
             Ok(true) => Some(self.output(false)),
-            Ok(false) if spent => {
-                self.abandon();
-                Some(self.output(true))
-            }
             Ok(false) => None,
             Err(e) => {
                 self.abandon();

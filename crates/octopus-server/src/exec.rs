@@ -51,6 +51,17 @@ pub trait Work: Send + 'static {
     /// Does the next slice, stopping at the first unit boundary after `until`. Returns the
     /// output once the work is complete, `None` while more is left.
     fn slice(&mut self, until: Instant) -> Option<Self::Output>;
+
+    /// The request's CPU budget, if it has one: the executor charges it with the CPU time
+    /// of every slice of this work, with the same clock reading that charges the session's
+    /// clock, before the next slice runs; the work looks at it at the start of a slice.
+    ///
+    /// NOTE: one reading for both, not a meter of the work's own around its stepping: a
+    /// `CLOCK_THREAD_CPUTIME_ID` read is a system call (about 0.8 µs on the 2-core guests,
+    /// against 0.2 µs for the monotonic clock), and a light step paid four of them.
+    fn budget(&self) -> Option<&CpuBudget> {
+        None
+    }
 }
 
 /// A closure run in one slice: for work that is short by construction (or cannot be divided).
@@ -184,13 +195,9 @@ impl CpuBudget {
         }
     }
 
-    /// Runs `f`, adds the CPU time it took, and says whether the budget is now spent.
-    pub fn meter<T>(&self, f: impl FnOnce() -> T) -> (T, bool) {
-        let start = thread_cpu_ns();
-        let out = f();
-        let used = thread_cpu_ns().saturating_sub(start);
-        let total = self.used_ns.fetch_add(used, Ordering::Relaxed) + used;
-        (out, total > self.limit_ns)
+    /// Adds `ns` nanoseconds of CPU time (the executor, after each slice of the work).
+    fn charge(&self, ns: u64) {
+        self.used_ns.fetch_add(ns, Ordering::Relaxed);
     }
 
     /// Whether the budget is spent (by any part of the request).
@@ -221,6 +228,9 @@ pub enum ExecError {
 trait Task: Send {
     /// Runs a slice; true when finished (or abandoned).
     fn run(&mut self, until: Instant) -> bool;
+
+    /// The work's CPU budget ([`Work::budget`]).
+    fn budget(&self) -> Option<&CpuBudget>;
 }
 
 struct Job<W: Work> {
@@ -240,6 +250,10 @@ impl<W: Work> Task for Job<W> {
             }
             None => false,
         }
+    }
+
+    fn budget(&self) -> Option<&CpuBudget> {
+        self.work.budget()
     }
 }
 
@@ -524,7 +538,10 @@ impl Executor {
         // to 1.7 s for a 1 ms step, behind 8 clients stepping 1,000-compartment arms).
         let light = units == Units::Inline;
         if let Some(slot) = slot {
-            let out = self.run_slice(clock, || work.slice(Instant::now() + SLICE));
+            let (out, used) = self.run_slice(clock, || work.slice(Instant::now() + SLICE));
+            if let Some(budget) = work.budget() {
+                budget.charge(used);
+            }
             drop(slot);
             if let Some(out) = out {
                 return Ok(out);
@@ -637,15 +654,15 @@ impl Executor {
         self.shared.wake.notify_one();
     }
 
-    /// Runs `f` and charges its CPU time to `clock`.
-    fn run_slice<T>(&self, clock: &SessionClock, f: impl FnOnce() -> T) -> T {
+    /// Runs `f`, charges its CPU time to `clock` and returns it too (for the work's budget).
+    fn run_slice<T>(&self, clock: &SessionClock, f: impl FnOnce() -> T) -> (T, u64) {
         let start = thread_cpu_ns();
         let out = f();
         let used = thread_cpu_ns().saturating_sub(start);
         clock.charge(used);
         self.shared.slices.fetch_add(1, Ordering::Relaxed);
         self.shared.busy_ns.fetch_add(used, Ordering::Relaxed);
-        out
+        (out, used)
     }
 }
 
@@ -705,6 +722,9 @@ fn worker(shared: &Shared) {
             .unwrap_or(true);
             let used = thread_cpu_ns().saturating_sub(start);
             queued.clock.charge(used);
+            if let Some(budget) = queued.task.budget() {
+                budget.charge(used);
+            }
             shared.slices.fetch_add(1, Ordering::Relaxed);
             shared.busy_ns.fetch_add(used, Ordering::Relaxed);
             done
@@ -779,6 +799,64 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Work that burns CPU until it sees its budget spent at the start of a slice, and
+    /// answers how many slices that took and how much CPU it was charged.
+    struct UntilSpent {
+        budget: CpuBudget,
+        slices: u32,
+    }
+
+    impl Work for UntilSpent {
+        type Output = (u32, Duration);
+        fn slice(&mut self, until: Instant) -> Option<(u32, Duration)> {
+            if self.budget.spent() {
+                return Some((self.slices, self.budget.used()));
+            }
+            self.slices += 1;
+            while Instant::now() < until {
+                std::hint::spin_loop();
+            }
+            None
+        }
+        fn budget(&self) -> Option<&CpuBudget> {
+            Some(&self.budget)
+        }
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn every_slice_is_charged_to_the_work_s_budget() {
+        let exec = Executor::start(1).unwrap();
+        let clock = SessionClock::new();
+        let limit = Duration::from_millis(3);
+        for units in [Units::Inline, Units::Worker] {
+            let budget = CpuBudget::new(limit);
+            let work = UntilSpent {
+                budget: budget.clone(),
+                slices: 0,
+            };
+            let before = clock.used_ns();
+            // Without the charges the work would spin for ever: the test then times out.
+            let (slices, used) =
+                tokio::time::timeout(Duration::from_secs(120), exec.run_with(&clock, work, units))
+                    .await
+                    .expect("the budget was charged")
+                    .unwrap();
+            assert!(used > limit, "{units:?}: charged {used:?}");
+            // The budget and the session's clock are charged with the same readings, the
+            // clock with the final slice too.
+            let charged = Duration::from_nanos(clock.used_ns() - before);
+            assert!(
+                charged >= used,
+                "{units:?}: clock {charged:?}, budget {used:?}"
+            );
+            assert!(
+                slices >= 2,
+                "{units:?}: {slices} slices of at most SLICE each"
+            );
+        }
+        exec.stop();
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -10,7 +10,9 @@
 
 use crate::batch::Batch;
 use crate::budget::{Account, MemoryBudget, Reservation};
-use crate::exec::{ExecError, Executor, Once, SessionClock, Units, Work, OFF_REACTOR_VALUES};
+use crate::exec::{
+    CpuBudget, ExecError, Executor, Once, SessionClock, Units, Work, OFF_REACTOR_VALUES,
+};
 use crate::limits::Config;
 use octopus_protocol::ProtoError;
 use octopus_sim::{Env, ResetInfo, ResetOptions, StepOutcome};
@@ -455,6 +457,11 @@ pub trait SessionWork: Send + 'static {
         until: Instant,
     ) -> Option<Result<Self::Output, ProtoError>>;
 
+    /// The request's CPU budget, if it has one (see [`crate::exec::Work::budget`]).
+    fn budget(&self) -> Option<&CpuBudget> {
+        None
+    }
+
     /// How long the work's units are, which says where it may run: by default those of
     /// the session's environment (one integrator step, see [`Units::of_unit_ns`]), for work
     /// that touches each environment about once (a reset, an observation, a state).
@@ -495,6 +502,10 @@ struct Contained<W> {
 
 impl<W: SessionWork> Work for Contained<W> {
     type Output = (Option<Box<Session>>, Result<W::Output, ProtoError>);
+
+    fn budget(&self) -> Option<&CpuBudget> {
+        self.work.budget()
+    }
 
     fn slice(&mut self, until: Instant) -> Option<Self::Output> {
         let Some(session) = self.session.as_mut() else {

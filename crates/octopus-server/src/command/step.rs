@@ -50,19 +50,30 @@ impl SessionWork for SingleStep {
         Units::of_request(session.unit_ns, session.step_ns)
     }
 
+    fn budget(&self) -> Option<&CpuBudget> {
+        Some(&self.budget)
+    }
+
     fn slice(
         &mut self,
         session: &mut Session,
         until: Instant,
     ) -> Option<Result<ReplyBody, ProtoError>> {
+        // The executor charged the slices so far; a step that completes in the slice that
+        // spends the budget still answers.
+        if self.budget.spent() {
+            if let Ok(env) = session.env() {
+                env.abandon_step();
+            }
+            return Some(Err(deadline_exceeded(&self.budget, "the episode is over")));
+        }
         if let Some(request) = self.request.take() {
             if let Err(e) = self.begin(request, session) {
                 return Some(Err(e));
             }
         }
         let per_call = integrator_steps_per_call(session.unit_ns);
-        let budget = self.budget.clone();
-        let (done, spent) = budget.meter(|| -> Result<Option<_>, ProtoError> {
+        let mut advance = || -> Result<Option<_>, ProtoError> {
             let env = session.env()?;
             loop {
                 if let Some(outcome) = env.continue_step(per_call)? {
@@ -72,8 +83,8 @@ impl SessionWork for SingleStep {
                     return Ok(None);
                 }
             }
-        });
-        match done {
+        };
+        match advance() {
             Err(e) => Some(Err(e)),
             Ok(Some(outcome)) => {
                 let encoding = session.encoding;
@@ -91,12 +102,6 @@ impl SessionWork for SingleStep {
                     info: outcome.info,
                     recording_error,
                 })))
-            }
-            Ok(None) if spent => {
-                if let Ok(env) = session.env() {
-                    env.abandon_step();
-                }
-                Some(Err(deadline_exceeded(&self.budget, "the episode is over")))
             }
             Ok(None) => None,
         }
