@@ -437,6 +437,18 @@ mod tests {
         writer.await.unwrap();
     }
 
+    /// Reads what the peer sent into `server`'s buffer until `done` holds (within a
+    /// generous deadline), without taking lines out.
+    async fn buffer_until(server: &mut Connection, done: impl Fn(&Connection) -> bool) {
+        let deadline = Instant::now() + std::time::Duration::from_secs(120);
+        while !done(server) {
+            assert!(Instant::now() < deadline, "the peer's bytes never arrived");
+            // `closed` reads into the buffer; the poll interval only bounds each wait.
+            let poll = std::time::Duration::from_millis(10);
+            let _ = tokio::time::timeout(poll, server.closed()).await;
+        }
+    }
+
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn replies_to_a_pipeline_go_out_in_one_write_and_in_order() {
         use std::io::{BufRead, Write};
@@ -450,10 +462,8 @@ mod tests {
         client.write_all(pipeline.as_bytes()).unwrap();
         // The whole pipeline in the read buffer first (on a loaded machine it may come in
         // several reads), so that every reply but the last has a request waiting after it.
-        while server.buffer.len() < pipeline.len() {
-            let wait = std::time::Duration::from_millis(10);
-            let _ = tokio::time::timeout(wait, server.closed()).await;
-        }
+        let len = pipeline.len();
+        buffer_until(&mut server, |c| c.buffer.len() >= len).await;
         let peer = std::thread::spawn(move || {
             let mut reader = std::io::BufReader::new(client);
             (0..LINES)
@@ -484,10 +494,7 @@ mod tests {
         assert_eq!(server.read_line().await.unwrap().as_deref(), Some("first"));
         // Wait until the second line is in the buffer too (it was written with the first,
         // but may come in a second read), so that the reply is held.
-        while !server.next_line_waiting() {
-            let _ =
-                tokio::time::timeout(std::time::Duration::from_millis(10), server.closed()).await;
-        }
+        buffer_until(&mut server, Connection::next_line_waiting).await;
         server.write_line(b"FIRST".to_vec()).await.unwrap();
         assert!(server.held, "the reply waits for the request after it");
         assert_eq!(server.read_line().await.unwrap().as_deref(), Some("second"));

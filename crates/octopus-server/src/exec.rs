@@ -383,6 +383,17 @@ impl Shared {
         // is a single push, pop or counter change), so a poisoned lock is still usable.
         self.state.lock().unwrap_or_else(|p| p.into_inner())
     }
+
+    /// Charges a slice's CPU time (one reading, see [`Work::budget`]) to its session's
+    /// clock and its request's budget, and counts it for `stats`.
+    fn charge(&self, clock: &SessionClock, budget: Option<&CpuBudget>, used: u64) {
+        clock.charge(used);
+        if let Some(budget) = budget {
+            budget.charge(used);
+        }
+        self.slices.fetch_add(1, Ordering::Relaxed);
+        self.busy_ns.fetch_add(used, Ordering::Relaxed);
+    }
 }
 
 /// The worker threads and the fair queue in front of them. Cloning gives another handle.
@@ -538,10 +549,10 @@ impl Executor {
         // to 1.7 s for a 1 ms step, behind 8 clients stepping 1,000-compartment arms).
         let light = units == Units::Inline;
         if let Some(slot) = slot {
-            let (out, used) = self.run_slice(clock, || work.slice(Instant::now() + SLICE));
-            if let Some(budget) = work.budget() {
-                budget.charge(used);
-            }
+            let start = thread_cpu_ns();
+            let out = work.slice(Instant::now() + SLICE);
+            let used = thread_cpu_ns().saturating_sub(start);
+            self.shared.charge(clock, work.budget(), used);
             drop(slot);
             if let Some(out) = out {
                 return Ok(out);
@@ -653,17 +664,6 @@ impl Executor {
         push(&mut state, key, clock, cancelled, task, long);
         self.shared.wake.notify_one();
     }
-
-    /// Runs `f`, charges its CPU time to `clock` and returns it too (for the work's budget).
-    fn run_slice<T>(&self, clock: &SessionClock, f: impl FnOnce() -> T) -> (T, u64) {
-        let start = thread_cpu_ns();
-        let out = f();
-        let used = thread_cpu_ns().saturating_sub(start);
-        clock.charge(used);
-        self.shared.slices.fetch_add(1, Ordering::Relaxed);
-        self.shared.busy_ns.fetch_add(used, Ordering::Relaxed);
-        (out, used)
-    }
 }
 
 fn push(
@@ -721,12 +721,7 @@ fn worker(shared: &Shared) {
             }))
             .unwrap_or(true);
             let used = thread_cpu_ns().saturating_sub(start);
-            queued.clock.charge(used);
-            if let Some(budget) = queued.task.budget() {
-                budget.charge(used);
-            }
-            shared.slices.fetch_add(1, Ordering::Relaxed);
-            shared.busy_ns.fetch_add(used, Ordering::Relaxed);
+            shared.charge(&queued.clock, queued.task.budget(), used);
             done
         };
         let mut state = shared.lock();

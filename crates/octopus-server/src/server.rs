@@ -616,11 +616,12 @@ impl Handler {
     /// write by the write timeout so such a session is dropped. A big reply is serialized
     /// on the executor.
     async fn write_reply(&mut self, reply: Reply) -> Result<(), Error> {
-        if reply.is_large() {
+        let large = reply.is_large();
+        if large {
             // Serialising it takes a trip to the executor: the replies before it go first.
             self.flush_held().await?;
         }
-        let line = match (&self.sim, reply.is_large()) {
+        let line = match (&self.sim, large) {
             (Some(sim), true) => sim
                 // The observations in a big reply were written as JSON by the steps: what
                 // is left is copying them, short work.

@@ -559,8 +559,9 @@ async fn a_pipelined_reply_does_not_wait_for_a_long_request_after_it() {
     let first = c.recv().await;
     assert_eq!(first["id"], 2);
     ok_data(&first, "hello");
-    // The step's reply is seconds of CPU away; held back with it, the hello's reply
-    // would have come in the same write.
+    // The step's reply is seconds of CPU away (5 s on the 2-core guest); held back with
+    // it, the hello's reply would have come in the same write. A loaded machine only
+    // delays the step further, so the 300 ms wait cannot fail the test for load.
     let second = tokio::time::timeout(Duration::from_millis(300), c.recv_line()).await;
     if let Ok(line) = second {
         let start: String = line.unwrap_or_default().chars().take(80).collect();
