@@ -150,6 +150,20 @@ fn pruned_compiled_forces_equal_the_full_computation() {
     assert!(total >= 1000);
 }
 
+/// Arms of every length modulo four: the kernels' sections hold whole chunks of four nodes,
+/// and a chunk's view shifted by one node reads the next section's first slot, which only
+/// lanes past the last compartment may see.
+#[test]
+fn compiled_forces_equal_the_full_computation_for_every_section_fill() {
+    for c in 1..=8 {
+        compare(
+            Scene::builtin(&format!("arm-{c}")).unwrap(),
+            20,
+            100 + c as u64,
+        );
+    }
+}
+
 /// The sweep finds every pair the all-pairs search finds, on the folded arm's geometry.
 #[test]
 fn the_broad_phase_equals_all_pairs_on_a_folded_arm() {

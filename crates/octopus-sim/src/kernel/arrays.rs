@@ -119,19 +119,19 @@ impl ArmKernel {
             let views = self.repulsion.as_ref().map(|r| r.scan_views(n));
             for q in 0..n {
                 let (mut x, mut y) = (L::get(&zx[q]), L::get(&zy[q]));
-                let (vx, vy) = (L::get(&zvx[q]), L::get(&zvy[q]));
+                let (mut vx, mut vy) = (L::get(&zvx[q]), L::get(&zvy[q]));
                 let m = L::get(&moving[q]).nonzero();
                 vx.or_zero(m).put(&mut ddx[q]);
                 vy.or_zero(m).put(&mut ddy[q]);
+                if q == 0 || q == s / 4 {
+                    let (b, v) = if q == 0 { (pu, vu) } else { (pl, vl) };
+                    (x, y) = (x.with_first(b.x), y.with_first(b.y));
+                    (vx, vy) = (vx.with_first(v.x), vy.with_first(v.y));
+                }
                 x.put(&mut px[q]);
                 y.put(&mut py[q]);
                 vx.put(&mut pvx[q]);
                 vy.put(&mut pvy[q]);
-                if q == 0 || q == s / 4 {
-                    let (b, v) = if q == 0 { (pu, vu) } else { (pl, vl) };
-                    (px[q][0], py[q][0], pvx[q][0], pvy[q][0]) = (b.x, b.y, v.x, v.y);
-                    (x, y) = (L::get(&px[q]), L::get(&py[q]));
-                }
                 if let Some([bx, by, valid]) = views {
                     scan.add(x, y, [&bx[q], &by[q], &valid[q]]);
                 }

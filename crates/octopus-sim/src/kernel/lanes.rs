@@ -52,6 +52,9 @@ pub(crate) trait Lane:
     /// `[prev₃, cur₀, cur₁, cur₂]`: the lanes moved up by one, the last lane of `prev` in
     /// front.
     fn shift_in(prev: Self, cur: Self) -> Self;
+    /// `[x, self₁, self₂, self₃]`: lane 0 replaced by `x`, in registers (a scalar store into
+    /// a vector just stored, read back as a vector, would stall on store forwarding).
+    fn with_first(self, x: f64) -> Self;
     /// The 4 × 4 transpose: lane `k` of output `i` is lane `i` of input `k` (four state slots
     /// `(x, y, vx, vy)` to four lanes of each component, and back).
     fn transpose(a: [Self; 4]) -> [Self; 4];
@@ -188,6 +191,10 @@ impl Lane for V4 {
     #[inline(always)]
     fn shift_in(prev: Self, cur: Self) -> Self {
         V4([prev.0[3], cur.0[0], cur.0[1], cur.0[2]])
+    }
+    #[inline(always)]
+    fn with_first(self, x: f64) -> Self {
+        V4([x, self.0[1], self.0[2], self.0[3]])
     }
 
     #[inline(always)]
@@ -401,6 +408,10 @@ mod avx {
                 let p = _mm256_permute4x64_pd::<0b11_11_11_11>(prev.0);
                 Avx(_mm256_blend_pd::<0b0001>(c, p))
             }
+        }
+        #[inline(always)]
+        fn with_first(self, x: f64) -> Self {
+            Avx(unsafe { _mm256_blend_pd::<0b0001>(self.0, _mm256_set1_pd(x)) })
         }
     }
 

@@ -98,11 +98,14 @@ impl Particles {
 
     /// The section length and the array length for `c` compartments and `food` pieces.
     pub fn lengths(c: usize, food: usize) -> (usize, usize) {
-        // Chunks of four read up to index c + 4 of a section (nodes j..j+4 for j <= c, and
-        // compartments i+1..i+5 for i < c).
-        let stride = 4 * (c + 1).div_ceil(4) + 4;
-        // The food section is padded too, for whole chunks of four.
-        (stride, 2 * stride + 4 * food.div_ceil(4))
+        // A section holds whole chunks of four nodes. The ladder's chunks also read each
+        // section shifted by one node (node j + 1 beside node j), one slot past the section's
+        // end: the next section's first slot (or the padding after the lower section), which
+        // only lanes past the last compartment see, and those lanes are masked.
+        let stride = 4 * (c + 1).div_ceil(4);
+        // The food section is padded too, for whole chunks of four, and holds at least one
+        // chunk, the lower section's shifted view reading into it.
+        (stride, 2 * stride + 4 * food.div_ceil(4).max(1))
     }
 
     /// Array index of reference particle `i` (`[U_0..U_C, L_0..L_C, food..]`).

@@ -75,7 +75,7 @@ impl SweepParams {
 }
 
 /// Key vectors recorded before the order is brought up to date.
-pub(crate) const RECORD: usize = 8;
+pub(crate) const RECORD: usize = 16;
 
 /// Room for neighbour pairs and hits per particle, reserved when a sweep is built and kept by
 /// its clones (so that stepping allocates nothing; the cost model counts it).
