@@ -168,18 +168,23 @@ impl Sweep {
     pub fn sort(&mut self, keys: &[f64]) {
         let len = self.rank.len();
         let keys = &keys[..len];
-        // NOTE: a fold rather than `any`, so that the comparisons go four at a time.
-        let nan = keys.iter().fold(false, |u, k| u | k.is_nan());
+        if self.pending == RECORD {
+            self.settle();
+        }
+        // NOTE: the keys are recorded and checked for NaN in one pass (a fold rather than
+        // `any`, so that both go four at a time, and no call to `memcpy`); a record with a
+        // NaN is not counted, so it is never read.
+        let at = self.pending * len;
+        let mut nan = false;
+        for (r, &k) in self.record[at..at + len].iter_mut().zip(keys) {
+            *r = k;
+            nan |= k.is_nan();
+        }
         if nan {
             self.settle();
             self.insertion_sort(keys);
             return;
         }
-        if self.pending == RECORD {
-            self.settle();
-        }
-        let at = self.pending * len;
-        self.record[at..at + len].copy_from_slice(keys);
         self.pending += 1;
     }
 
@@ -361,5 +366,63 @@ impl Sweep {
         } else {
             self.before(x.b, y.b)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// The reference's sort of one evaluation: a stable insertion sort of `order` by
+    /// `keys[id]`, moving an entry down while the one before it has a larger key (so a NaN
+    /// key moves nothing and is passed by nothing).
+    fn reference_sort(order: &mut [usize], keys: &[f64]) {
+        for s in 1..order.len() {
+            let cur = order[s];
+            let mut t = s;
+            while t > 0 && keys[order[t - 1]] > keys[cur] {
+                order[t] = order[t - 1];
+                t -= 1;
+            }
+            order[t] = cur;
+        }
+    }
+
+    /// The lazily kept order equals the reference's sort run at every evaluation, over many
+    /// evaluations (more than the record holds), with ties (keys on a coarse grid) and now and
+    /// then a NaN key; `before` agrees with it at every evaluation.
+    #[test]
+    fn the_recorded_order_is_the_reference_s_order_at_every_evaluation() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let ids: Vec<usize> = (0..10).map(|i| 2 * i + 1).collect();
+        let len = 24;
+        let mut sweep = Sweep::new(&ids, len);
+        let mut want = ids.clone();
+        let mut nans = 0;
+        for step in 0..400 {
+            let mut keys = vec![0.0; len];
+            for &i in &ids {
+                keys[i] = f64::from(rng.gen_range(0..6u8)) * 0.5;
+            }
+            if rng.gen_bool(0.05) {
+                keys[ids[rng.gen_range(0..ids.len())]] = f64::NAN;
+                nans += 1;
+            }
+            sweep.sort(&keys);
+            reference_sort(&mut want, &keys);
+            for (t, &a) in want.iter().enumerate() {
+                for &b in &want[t + 1..] {
+                    assert!(sweep.before(a, b), "step {step}: {a} before {b}");
+                    assert!(!sweep.before(b, a), "step {step}: {b} after {a}");
+                }
+            }
+            if step % 7 == 0 {
+                let mut settled = sweep.clone();
+                settled.settle();
+                assert_eq!(settled.order, want, "step {step}");
+            }
+        }
+        assert!(nans >= 10, "{nans} evaluations with a NaN key");
     }
 }
