@@ -374,6 +374,9 @@ impl ArmKernel {
     #[inline(always)]
     fn forces<L: Lane>(&mut self, scan: Option<&Scan<L>>) {
         let p = &mut self.p;
+        if let Some(t) = &mut self.repulsion {
+            t.find::<L>(p, &self.active, scan);
+        }
         self.ladder.run::<L>(p);
         // Food: its friction, starting from zero.
         for i in p.food_range() {
@@ -386,11 +389,8 @@ impl ArmKernel {
                 _ => (0.0, 0.0),
             };
         }
-        if let Some(t) = &mut self.repulsion {
-            match scan {
-                Some(scan) => t.finish(p, &self.active, scan),
-                None => t.apply::<L>(p, &self.active),
-            }
+        if let Some(t) = &self.repulsion {
+            t.add(p);
         }
         if let Some(t) = &self.weight {
             t.apply::<L>(p, &self.active);

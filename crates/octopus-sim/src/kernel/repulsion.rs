@@ -81,23 +81,27 @@ impl SweepRepulsion {
         ]
     }
 
-    /// Adds the repulsion of every active pair closer than the threshold; `active` is indexed
-    /// like the arrays.
+    /// Finds the pairs that repel at the particles' positions (scanning them first when `scan`
+    /// is `None`), for [`add`](Self::add) to add: the pairs' forces depend on the positions
+    /// only, so an evaluation finds them before the arm's own forces, and the latency of their
+    /// `powf` runs alongside those (it was a twentieth of an evaluation, all of it waited for).
     #[inline(always)]
-    pub fn apply<L: Lane>(&mut self, p: &mut Particles, active: &[bool]) {
-        let n = p.px.len() / 4;
-        let (px, py) = (quads(&p.px, n), quads(&p.py, n));
-        let [bx, by, valid] = self.scan_views(n);
-        let mut scan = Scan::<L>::new();
-        for q in 0..n {
-            scan.add(L::get(&px[q]), L::get(&py[q]), [&bx[q], &by[q], &valid[q]]);
-        }
-        self.finish(p, active, &scan);
-    }
-
-    /// [`apply`](Self::apply) with the particles already scanned.
-    #[inline(always)]
-    pub fn finish<L: Lane>(&mut self, p: &mut Particles, active: &[bool], scan: &Scan<L>) {
+    pub fn find<L: Lane>(&mut self, p: &Particles, active: &[bool], scan: Option<&Scan<L>>) {
+        let own;
+        let scan = match scan {
+            Some(scan) => scan,
+            None => {
+                let n = p.px.len() / 4;
+                let (px, py) = (quads(&p.px, n), quads(&p.py, n));
+                let [bx, by, valid] = self.scan_views(n);
+                let mut s = Scan::<L>::new();
+                for q in 0..n {
+                    s.add(L::get(&px[q]), L::get(&py[q]), [&bx[q], &by[q], &valid[q]]);
+                }
+                own = s;
+                &own
+            }
+        };
         let pts = Slots {
             px: &p.px,
             py: &p.py,
@@ -108,9 +112,14 @@ impl SweepRepulsion {
             self.built_x.copy_from_slice(&p.px);
             self.built_y.copy_from_slice(&p.py);
         }
-        let hits = self.sweep.hits(&self.params, &pts);
+        self.sweep.hits(&self.params, &pts);
+    }
+
+    /// Adds the forces of the pairs [`find`](Self::find) found last, in the reference's order.
+    #[inline(always)]
+    pub fn add(&self, p: &mut Particles) {
         let (fx, fy) = (&mut p.fx[..], &mut p.fy[..]);
-        for h in hits {
+        for h in self.sweep.found() {
             fx[h.a] += h.fx;
             fy[h.a] += h.fy;
             fx[h.b] -= h.fx;

@@ -321,6 +321,12 @@ impl Sweep {
         &self.hits
     }
 
+    /// The hits of the last [`hits`](Self::hits).
+    #[inline]
+    pub fn found(&self) -> &[Hit] {
+        &self.hits
+    }
+
     /// True when two hits share a particle.
     fn shared(&self) -> bool {
         let h = &self.hits;
