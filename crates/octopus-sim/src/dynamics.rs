@@ -317,9 +317,14 @@ mod tests {
             let scene = Scene::builtin(name).unwrap();
             run(&scene, &mut rng);
         }
-        let mut arm = ArmGenerator::with_compartments(7).scene();
-        arm.variant = Variant::Legacy;
-        run(&arm, &mut rng);
+        // Every section fill of the ladder's chunks of four and of eight, in both models.
+        for c in 1..=17 {
+            for variant in [Variant::Described, Variant::Legacy] {
+                let mut arm = ArmGenerator::with_compartments(c).scene();
+                arm.variant = variant;
+                run(&arm, &mut rng);
+            }
+        }
 
         fn run(scene: &Scene, rng: &mut rand_chacha::ChaCha8Rng) {
             let mut a = Dynamics::new(scene);

@@ -150,12 +150,13 @@ fn pruned_compiled_forces_equal_the_full_computation() {
     assert!(total >= 1000);
 }
 
-/// Arms of every length modulo four: the kernels' sections hold whole chunks of four nodes,
-/// and a chunk's view shifted by one node reads the next section's first slot, which only
-/// lanes past the last compartment may see.
+/// Arms of every length modulo eight: the kernels' sections hold whole chunks of four nodes,
+/// a chunk's view shifted by one node reads the next section's first slot, which only lanes
+/// past the last compartment may see, and the ladder of the AVX-512 copy runs chunks of eight,
+/// whose upper half lies past a section of an odd number of fours.
 #[test]
 fn compiled_forces_equal_the_full_computation_for_every_section_fill() {
-    for c in 1..=8 {
+    for c in 1..=17 {
         compare(
             Scene::builtin(&format!("arm-{c}")).unwrap(),
             20,

@@ -25,7 +25,7 @@
 //! the first compartment, after the last, a zero-length muscle or normal) the share is a
 //! positive zero, and adding it changes nothing: a sum that starts at `+0` is never `−0`.
 
-use super::lanes::Lane;
+use super::lanes::Lanes;
 use crate::laws::PressureLaw;
 
 /// The ladder's terms and their constants (the same for every lane).
@@ -102,7 +102,7 @@ pub(crate) struct Tip<L> {
     pub fl: [L; 2],
 }
 
-impl<L: Lane> Side<L> {
+impl<L: Lanes> Side<L> {
     /// No share (a positive zero everywhere).
     #[inline(always)]
     pub fn zero() -> Self {
@@ -116,7 +116,7 @@ impl<L: Lane> Side<L> {
     }
 }
 
-impl<L: Lane> Tip<L> {
+impl<L: Lanes> Tip<L> {
     /// No share (a positive zero everywhere).
     #[inline(always)]
     pub fn zero() -> Self {
@@ -136,7 +136,7 @@ impl<L: Lane> Tip<L> {
     #[inline(always)]
     pub fn shifted(&self, cur: &Self) -> Self {
         #[inline(always)]
-        fn s<L: Lane>(a: [L; 2], b: [L; 2]) -> [L; 2] {
+        fn s<L: Lanes>(a: [L; 2], b: [L; 2]) -> [L; 2] {
             [L::shift_in(a[0], b[0]), L::shift_in(a[1], b[1])]
         }
         Tip {
@@ -153,7 +153,7 @@ impl<L: Lane> Tip<L> {
 
 /// The shares of the compartments in the lanes where `valid` (zero elsewhere).
 #[inline(always)]
-pub(crate) fn compartment<L: Lane>(
+pub(crate) fn compartment<L: Lanes>(
     t: &Terms,
     k: &Coeff<L>,
     n: &Corners<L>,
@@ -251,7 +251,7 @@ pub(crate) fn compartment<L: Lane>(
 /// The forces `[upper, lower]` (each `(x, y)`) on node pair `j` moving at `uv` and `lv`, from
 /// compartment `j − 1`'s tip-side shares `tip` and compartment `j`'s base-side shares `side`.
 #[inline(always)]
-pub(crate) fn node<L: Lane>(
+pub(crate) fn node<L: Lanes>(
     t: &Terms,
     tip: &Tip<L>,
     side: &Side<L>,
@@ -303,7 +303,7 @@ pub(crate) fn node<L: Lane>(
 /// reference skips it) and outside `valid`.
 // NOTE: functions, not closures: closures are not inlined into the AVX2 copy reliably.
 #[inline(always)]
-fn tension<L: Lane>(
+fn tension<L: Lanes>(
     k: &Coeff<L>,
     m: usize,
     min: f64,
@@ -327,7 +327,7 @@ fn tension<L: Lane>(
 
 /// `√(x² + y²)`.
 #[inline(always)]
-fn norm<L: Lane>(x: L, y: L) -> L {
+fn norm<L: Lanes>(x: L, y: L) -> L {
     (x * x + y * y).sqrt()
 }
 
@@ -335,7 +335,7 @@ fn norm<L: Lane>(x: L, y: L) -> L {
 /// `e = [len, ux, uy]`: `−k_t |s| s â − k_n |v_n| v_n` ([`crate::forces::AnisotropicFriction`]),
 /// zero outside `valid`.
 #[inline(always)]
-fn along<L: Lane>(e: [L; 3], v: [L; 2], k: [f64; 2], valid: L::Mask) -> [L; 2] {
+fn along<L: Lanes>(e: [L; 3], v: [L; 2], k: [f64; 2], valid: L::Mask) -> [L; 2] {
     let [len, ax, ay] = e;
     let [vx, vy] = v;
     let s = vx * ax + vy * ay;

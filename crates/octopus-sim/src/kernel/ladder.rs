@@ -7,31 +7,33 @@
 //! chunk's last lane in front.
 
 use super::compartment::{compartment, node, Coeff, Corners, Side, Terms, Tip};
-use super::lanes::{quads, quads_mut, Lane};
+use super::lanes::{quads_mut, Chunked};
 use super::Particles;
 use crate::bodies::Layout;
 use crate::forces::{AnisotropicFriction, Muscles, Pressure};
 
-/// Per-chunk constants of four compartments: muscle coefficients per class (`[dorsal,
+/// The widest chunk a ladder runs in (see [`Chunked`]): the coefficients are kept in chunks
+/// of it, which a narrower ladder reads a part at a time.
+const WIDEST: usize = 8;
+
+/// Per-chunk constants of [`WIDEST`] compartments: muscle coefficients per class (`[dorsal,
 /// transversal, ventral]`), this evaluation's activations, and the desired areas.
 #[derive(Debug, Clone, Copy)]
 struct Coefficients {
-    rest: [[f64; 4]; 3],
+    rest: [[f64; WIDEST]; 3],
     /// `1 / rest`, used when every rest length is a power of two (see [`Terms::exact`]).
-    inv_rest: [[f64; 4]; 3],
-    active: [[f64; 4]; 3],
-    passive: [[f64; 4]; 3],
-    damping: [[f64; 4]; 3],
-    act: [[f64; 4]; 3],
-    desired: [f64; 4],
+    inv_rest: [[f64; WIDEST]; 3],
+    active: [[f64; WIDEST]; 3],
+    passive: [[f64; WIDEST]; 3],
+    damping: [[f64; WIDEST]; 3],
+    act: [[f64; WIDEST]; 3],
+    desired: [f64; WIDEST],
 }
 
 /// The arm's internal forces of one scene.
 #[derive(Debug, Clone)]
 pub(crate) struct Ladder {
     c: usize,
-    /// Chunks of four nodes covering `0..=C`.
-    chunks: usize,
     k: Vec<Coefficients>,
     terms: Terms,
 }
@@ -39,21 +41,19 @@ pub(crate) struct Ladder {
 impl Ladder {
     /// No term yet, for `c` compartments.
     pub fn new(c: usize) -> Self {
-        let chunks = (c + 1).div_ceil(4);
         // Padding lanes: a unit rest length and no force.
         let k = Coefficients {
-            rest: [[1.0; 4]; 3],
-            inv_rest: [[1.0; 4]; 3],
-            active: [[0.0; 4]; 3],
-            passive: [[0.0; 4]; 3],
-            damping: [[0.0; 4]; 3],
-            act: [[0.0; 4]; 3],
-            desired: [0.0; 4],
+            rest: [[1.0; WIDEST]; 3],
+            inv_rest: [[1.0; WIDEST]; 3],
+            active: [[0.0; WIDEST]; 3],
+            passive: [[0.0; WIDEST]; 3],
+            damping: [[0.0; WIDEST]; 3],
+            act: [[0.0; WIDEST]; 3],
+            desired: [0.0; WIDEST],
         };
         Ladder {
             c,
-            chunks,
-            k: vec![k; chunks],
+            k: vec![k; (c + 1).div_ceil(WIDEST)],
             terms: Terms::default(),
         }
     }
@@ -72,7 +72,7 @@ impl Ladder {
             });
         ladder.then_some(())?;
         for (i, cp) in t.compartments.iter().enumerate() {
-            self.k[i / 4].desired[i % 4] = cp.desired_area;
+            self.k[i / WIDEST].desired[i % WIDEST] = cp.desired_area;
         }
         self.terms.pressure = Some((t.law, t.k));
         Some(())
@@ -95,7 +95,7 @@ impl Ladder {
                 if (mu.a, mu.b, mu.action) != (a, b, 3 * i + m) {
                     return None;
                 }
-                let (k, lane) = (&mut self.k[i / 4], i % 4);
+                let (k, lane) = (&mut self.k[i / WIDEST], i % WIDEST);
                 k.rest[m][lane] = mu.rest;
                 k.inv_rest[m][lane] = 1.0 / mu.rest;
                 k.active[m][lane] = mu.k.active;
@@ -138,43 +138,52 @@ impl Ladder {
     pub fn set_activation(&mut self, activation: &[f64]) {
         if self.terms.muscles.is_some() {
             for (i, a) in activation.chunks_exact(3).take(self.c).enumerate() {
-                let act = &mut self.k[i / 4].act;
-                for m in 0..3 {
-                    act[m][i % 4] = a[m];
+                let act = &mut self.k[i / WIDEST].act;
+                for (act, &a) in act.iter_mut().zip(a) {
+                    act[i % WIDEST] = a;
                 }
             }
         }
     }
 
-    /// Sets the force on every arm node (upper and lower sections of `p.fx`, `p.fy`).
+    /// Sets the force on every arm node (upper and lower sections of `p.fx`, `p.fy`),
+    /// `L::WIDTH` compartments at a time.
+    ///
+    /// A chunk of eight may reach past a section that holds an odd number of fours: those
+    /// lanes read the next section's nodes (whose shares their masks discard) and are not
+    /// written ([`Chunked::write`]); [`Particles::lengths`] leaves room to read them.
     #[inline(always)]
-    pub fn run<L: Lane>(&self, p: &mut Particles) {
-        let (c, n, s) = (self.c, self.chunks, p.stride);
-        // NOTE: every array is viewed as exactly `n` chunks of four, taken into locals, so
-        // that indexing needs no bounds checks and no address is reloaded after a store.
+    pub fn run<L: Chunked>(&self, p: &mut Particles) {
+        let (c, s, w) = (self.c, p.stride, L::WIDTH);
+        let n = (c + 1).div_ceil(w);
+        // NOTE: every array is viewed as exactly `n` chunks, taken into locals, so that
+        // indexing needs no bounds checks and no address is reloaded after a store.
         // Node i is at offset 0 of its section, node i + 1 at offset 1.
-        fn view(a: &[f64], from: usize, n: usize) -> [&[[f64; 4]]; 2] {
-            [quads(&a[from..], n), quads(&a[from + 1..], n)]
+        fn view<L: Chunked>(a: &[f64], from: usize, n: usize) -> [&[L::Chunk]; 2] {
+            [L::chunks(&a[from..], n), L::chunks(&a[from + 1..], n)]
         }
-        let ([uxa, uxb], [uya, uyb]) = (view(&p.px, 0, n), view(&p.py, 0, n));
-        let ([lxa, lxb], [lya, lyb]) = (view(&p.px, s, n), view(&p.py, s, n));
-        let ([uvxa, uvxb], [uvya, uvyb]) = (view(&p.vx, 0, n), view(&p.vy, 0, n));
-        let ([lvxa, lvxb], [lvya, lvyb]) = (view(&p.vx, s, n), view(&p.vy, s, n));
+        let ([uxa, uxb], [uya, uyb]) = (view::<L>(&p.px, 0, n), view::<L>(&p.py, 0, n));
+        let ([lxa, lxb], [lya, lyb]) = (view::<L>(&p.px, s, n), view::<L>(&p.py, s, n));
+        let ([uvxa, uvxb], [uvya, uvyb]) = (view::<L>(&p.vx, 0, n), view::<L>(&p.vy, 0, n));
+        let ([lvxa, lvxb], [lvya, lvyb]) = (view::<L>(&p.vx, s, n), view::<L>(&p.vy, s, n));
         let (fux, flx) = p.fx.split_at_mut(s);
         let (fuy, fly) = p.fy.split_at_mut(s);
+        let sections = s / 4;
         let (fux, fuy, flx, fly) = (
-            quads_mut(fux, n),
-            quads_mut(fuy, n),
-            quads_mut(flx, n),
-            quads_mut(fly, n),
+            quads_mut(fux, sections),
+            quads_mut(fuy, sections),
+            quads_mut(flx, sections),
+            quads_mut(fly, sections),
         );
-        let coeffs = &self.k[..n];
+        // Chunk q's coefficients are part q % parts of chunk q / parts of the widest.
+        let parts = WIDEST / w;
+        let coeffs = &self.k[..n.div_ceil(parts)];
         let t = self.terms;
-        let g = L::get;
-        // Compartment shares of the previous chunk (its last lane is compartment 4q − 1).
+        let g = L::read;
+        // Compartment shares of the previous chunk (its last lane is compartment wq − 1).
         let mut prev = Tip::<L>::zero();
         for q in 0..n {
-            let valid = L::below(4 * q, c);
+            let valid = L::below(w * q, c);
             let corners = Corners {
                 uxa: g(&uxa[q]),
                 uya: g(&uya[q]),
@@ -195,22 +204,22 @@ impl Ladder {
             };
             // This chunk's shares: `side` for each compartment's base-side nodes, `tip` for
             // its tip-side nodes (moved up a lane below). A chunk past the last compartment
-            // (the last node's, when C is a multiple of four) has none.
-            let (side, tip) = if 4 * q < c {
-                compartment(&t, &coeffs[q].lanes(), &corners, valid)
+            // (the last node's, when C is a multiple of the width) has none.
+            let (side, tip) = if w * q < c {
+                compartment(&t, &coeffs[q / parts].lanes(q % parts), &corners, valid)
             } else {
                 (Side::zero(), Tip::zero())
             };
-            // Nodes 4q..4q+3: their compartment-(j − 1) shares.
+            // Nodes wq..wq+w−1: their compartment-(j − 1) shares.
             let shifted = prev.shifted(&tip);
             prev = tip;
             let uv = [corners.uvxa, corners.uvya];
             let lv = [corners.lvxa, corners.lvya];
             let [up, lo] = node(&t, &shifted, &side, uv, lv);
-            up[0].put(&mut fux[q]);
-            up[1].put(&mut fuy[q]);
-            lo[0].put(&mut flx[q]);
-            lo[1].put(&mut fly[q]);
+            up[0].write(fux, q);
+            up[1].write(fuy, q);
+            lo[0].write(flx, q);
+            lo[1].write(fly, q);
         }
     }
 
@@ -221,8 +230,8 @@ impl Ladder {
 
     /// The coefficients of compartment `i`, one value each (activations zero).
     pub fn coefficients(&self, i: usize) -> Coeff<f64> {
-        let (k, l) = (&self.k[i / 4], i % 4);
-        let m = |a: &[[f64; 4]; 3]| [a[0][l], a[1][l], a[2][l]];
+        let (k, l) = (&self.k[i / WIDEST], i % WIDEST);
+        let m = |a: &[[f64; WIDEST]; 3]| [a[0][l], a[1][l], a[2][l]];
         Coeff {
             rest: m(&k.rest),
             inv_rest: m(&k.inv_rest),
@@ -236,21 +245,25 @@ impl Ladder {
 }
 
 impl Coefficients {
-    /// Four compartments' coefficients as lanes.
+    /// Part `part` of `L::WIDTH` compartments (of `WIDEST / L::WIDTH`) as lanes.
     #[inline(always)]
-    fn lanes<L: Lane>(&self) -> Coeff<L> {
+    fn lanes<L: Chunked>(&self, part: usize) -> Coeff<L> {
         #[inline(always)]
-        fn g<L: Lane>(a: &[[f64; 4]; 3]) -> [L; 3] {
-            [L::get(&a[0]), L::get(&a[1]), L::get(&a[2])]
+        fn g<L: Chunked>(a: &[[f64; WIDEST]; 3], part: usize) -> [L; 3] {
+            [
+                L::read_part(&a[0], part),
+                L::read_part(&a[1], part),
+                L::read_part(&a[2], part),
+            ]
         }
         Coeff {
-            rest: g(&self.rest),
-            inv_rest: g(&self.inv_rest),
-            active: g(&self.active),
-            passive: g(&self.passive),
-            damping: g(&self.damping),
-            act: g(&self.act),
-            desired: L::get(&self.desired),
+            rest: g(&self.rest, part),
+            inv_rest: g(&self.inv_rest, part),
+            active: g(&self.active, part),
+            passive: g(&self.passive, part),
+            damping: g(&self.damping, part),
+            act: g(&self.act, part),
+            desired: L::read_part(&self.desired, part),
         }
     }
 }

@@ -103,9 +103,12 @@ impl Particles {
         // end: the next section's first slot (or the padding after the lower section), which
         // only lanes past the last compartment see, and those lanes are masked.
         let stride = 4 * (c + 1).div_ceil(4);
-        // The food section is padded too, for whole chunks of four, and holds at least one
-        // chunk, the lower section's shifted view reading into it.
-        (stride, 2 * stride + 4 * food.div_ceil(4).max(1))
+        // The food section is padded too, for whole chunks of four, and is long enough for
+        // the lower section's shifted view to read its last chunk: one chunk of four, or two
+        // when the ladder's chunks of eight end four slots past the section.
+        let wide = 8 * (c + 1).div_ceil(8);
+        let reach = (wide + 1 - stride).div_ceil(4);
+        (stride, 2 * stride + 4 * food.div_ceil(4).max(reach))
     }
 
     /// Array index of reference particle `i` (`[U_0..U_C, L_0..L_C, food..]`).
@@ -377,7 +380,7 @@ impl ArmKernel {
         if let Some(t) = &mut self.repulsion {
             t.find::<L>(p, &self.active, scan);
         }
-        self.ladder.run::<L>(p);
+        self.ladder.run::<L::Ladder>(p);
         // Food: its friction, starting from zero.
         for i in p.food_range() {
             let (vx, vy) = (p.vx[i], p.vy[i]);

@@ -124,7 +124,7 @@ macro_rules! simd_method {
         #[target_feature(enable = "avx2,avx512f,avx512vl")]
         #[allow(unsafe_code)]
         unsafe fn $avx512($($recv)*, $($arg: $ty),*) {
-            $s.$body::<$crate::kernel::lanes::Avx>($($arg),*)
+            $s.$body::<$crate::kernel::lanes::Avx512>($($arg),*)
         }
     };
     (@dispatch $s:tt, $body:ident, $avx2:ident, $avx512:ident, ($($arg:ident),*)) => {
