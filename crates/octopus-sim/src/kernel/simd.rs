@@ -2,13 +2,14 @@
 //!
 //! The kernels are written once, generic over the lane type, and compiled three times: for
 //! plain x86-64, for AVX2, and for AVX2 with AVX-512F and AVX-512VL enabled. The third runs
-//! the same four-lane code as the second; what AVX-512VL adds is 32 vector registers instead
-//! of 16 and mask registers for the selects, so fewer values of an evaluation (which keeps
-//! many quads of a compartment live at once) spill to the stack. All three run the same IEEE
-//! operations in the same order, so they give the same bits (tested), and the choice is one of
-//! speed only: the best the processor has, unless the environment variable `OCTOPUS_SIMD`
-//! (`portable`, `avx2`, `avx512`) caps it, as NumPy's `NPY_DISABLE_CPU_FEATURES` does, to
-//! compare the copies on one machine or to rule one out.
+//! the ladder (most of an evaluation) eight compartments at a time in 512-bit registers, which
+//! cost what 256-bit ones do on the processors measured (`examples/lane_width.rs`), and the
+//! passes around it in the second's four lanes, with 32 vector registers instead of 16 and
+//! mask registers for the selects, so fewer values of an evaluation spill to the stack. All
+//! three run the same IEEE operations in the same order, so they give the same bits (tested),
+//! and the choice is one of speed only: the best the processor has, unless the environment
+//! variable `OCTOPUS_SIMD` (`portable`, `avx2`, `avx512`) caps it, as NumPy's
+//! `NPY_DISABLE_CPU_FEATURES` does, to compare the copies on one machine or to rule one out.
 
 use std::fmt;
 use std::str::FromStr;
@@ -21,7 +22,8 @@ pub enum Simd {
     Portable,
     /// One 256-bit AVX register per four lanes.
     Avx2,
-    /// The AVX2 copy compiled with AVX-512F and AVX-512VL: 32 registers, mask registers.
+    /// Compiled with AVX-512F and AVX-512VL: the ladder in eight lanes, 32 registers, mask
+    /// registers.
     Avx512,
 }
 
