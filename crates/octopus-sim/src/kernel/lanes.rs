@@ -30,8 +30,6 @@ pub(crate) trait Lanes:
     fn sqrt(self) -> Self;
     /// Absolute values.
     fn abs(self) -> Self;
-    /// `Math.signum` of each lane, `0` for zero and NaN ([`crate::math::sgn`]).
-    fn sgn(self) -> Self;
     /// `self > o`.
     fn gt(self, o: Self) -> Self::Mask;
     /// `self != 0`.
@@ -58,6 +56,14 @@ pub(crate) trait Lanes:
     #[inline(always)]
     fn scale(self, k: f64) -> Self {
         self * Self::splat(k)
+    }
+    /// `Math.signum` of each lane, `0` for zero and NaN ([`crate::math::sgn`]): `1` above
+    /// zero, `−1` below, from two comparisons that are false for NaN.
+    #[inline(always)]
+    fn sgn(self) -> Self {
+        let z = Self::splat(0.0);
+        let pos = Self::splat(1.0).select(self.gt(z), z);
+        Self::splat(-1.0).select(z.gt(self), pos)
     }
 }
 
@@ -359,13 +365,6 @@ mod avx {
                 }
 
                 #[inline(always)]
-                fn sgn(self) -> Self {
-                    let z = Self::splat(0.0);
-                    let pos = Self::splat(1.0).select(self.gt(z), z);
-                    Self::splat(-1.0).select(z.gt(self), pos)
-                }
-
-                #[inline(always)]
                 fn gt(self, o: Self) -> Self::Mask {
                     unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) }
                 }
@@ -572,13 +571,6 @@ mod avx {
         fn abs(self) -> Self {
             // Clears the sign bit, as `f64::abs` does.
             Avx8(unsafe { _mm512_abs_pd(self.0) })
-        }
-
-        #[inline(always)]
-        fn sgn(self) -> Self {
-            let z = Self::splat(0.0);
-            let pos = Self::splat(1.0).select(self.gt(z), z);
-            Self::splat(-1.0).select(z.gt(self), pos)
         }
 
         #[inline(always)]

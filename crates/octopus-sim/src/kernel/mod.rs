@@ -4,9 +4,9 @@
 //! The terms in [`crate::forces`] work one item at a time on [`Bodies`] and stay the reference.
 //! The kernels compute the same expressions, operation for operation, but four compartments or
 //! nodes at a time (eight in the ladder of the AVX-512 copy, [`simd`]) on contiguous arrays,
-//! and add the forces on each particle *in the order the
-//! reference adds them*, so the results are bit for bit the reference's (the `golden` test
-//! pins the default trajectories, the `pruning` test compares evaluations). One evaluation:
+//! and add the forces on each particle *in the order the reference adds them*, so the results
+//! are bit for bit the reference's (the `golden` test pins the default trajectories, the
+//! `pruning` test compares evaluations). One evaluation:
 //!
 //! 1. load: the base pair from `(θ, ω)`, every other particle from the state;
 //! 2. [`ladder`]: pressure, muscles and friction of the arm, summed per node in the
